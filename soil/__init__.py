@@ -1,0 +1,1 @@
+"""The soil: a plane bonded-particle DEM (numpy and numba only)."""
