@@ -1,0 +1,665 @@
+"""The shovel mechanism as a pymunk multibody on a carriage that moves forward.
+
+Bodies (all steel, 7801 kg/m^3, Table 3 of Gao et al. 2024; pins and hubs neglected):
+
+============  ===========================  ======================================
+body          what it is                   cross-section (documented assumption)
+============  ===========================  ======================================
+carriage      kinematic: the cultivator    (driven at the commanded forward speed)
+crank AB      dynamic, pivots at A         flat bar 40 x 15 mm (6.0 cm^2)
+rod B..E      dynamic, B -> C -> E         flat bar 40 x 12 mm (4.8 cm^2), the
+              plus the knife at E          "shovel bar" whose bending is measured
+rocker DC     dynamic, pivots at D         flat bar 30 x 10 mm (3.0 cm^2)
+============  ===========================  ======================================
+
+The crank is driven by a pymunk ``SimpleMotor`` holding its angular velocity relative to
+the carriage at the commanded shaft speed, with a torque limit (``max_shaft_torque_Nm``);
+the carriage is a kinematic body moving at the commanded forward speed. Geometry and
+frame orientation: :mod:`shovel_env.geometry`. Knife shapes: :mod:`shovel_env.shapes`.
+
+Loads read out (both signed, both including the links' inertia and gravity):
+
+* ``shaft_torque_Nm``: the torque the motor delivers to the crank, positive when it
+  drives the crank in its sense of rotation (counter-clockwise). pymunk reports only the
+  magnitude of a constraint's impulse (``constraint.impulse`` is ``|jAcc|``); the
+  magnitude here is exactly that impulse over the substep, and the sign is the sign of
+  the mechanism's power balance over the same substep,
+  ``tau * omega = d(KE + PE)/dt - P_external``, evaluated in the carriage frame (where
+  the pins at A and D do no work). The power balance is only trusted for the sign: its
+  error (pymunk's joint-drift correction) changes the sign only where the torque itself
+  is that small. ``tests/test_linkage.py`` proves sign and size against an independent
+  inverse-dynamics solution and against virtual work.
+* ``bending_moment_Nm``: the bending moment of the shovel bar at the strain-gauge
+  section, ``gauge_offset_mm`` above E on the bar (the paper's Figure 21 puts the
+  largest strain near the knife). It is the moment about the gauge point of everything
+  that acts on the part beyond the section (knife plus bar below the gauge): external
+  loads, gravity and d'Alembert inertia, from the part's Newton-Euler equations with
+  accelerations taken over each substep. Counter-clockwise positive: a force F at the
+  tip changes it by ``(tip - gauge) x F``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from shovel_env import geometry
+from shovel_env.shapes import SHAPES, STEEL_DENSITY_KG_M3, Knife, make_knife
+
+GRAVITY_MPS2 = 9.81
+
+CRANK_AREA_M2 = 0.040 * 0.015
+ROD_AREA_M2 = 0.040 * 0.012
+ROCKER_AREA_M2 = 0.030 * 0.010
+
+#: Fraction of a joint's position drift that pymunk corrects per substep.
+JOINT_CORRECTION = 0.15
+
+#: Allowed ranges of the constructor's lengths, mm (the uniform design's ranges lie inside).
+CRANK_RANGE_MM = (100.0, 200.0)
+SHOVEL_RANGE_MM = (150.0, 260.0)
+DEPTH_RANGE_MM = (90.0, 120.0)
+LINK_RANGE_MM = (150.0, 500.0)
+GAUGE_RANGE_MM = (10.0, 200.0)
+#: Speeds the linkage accepts (the machine's own ranges, 0.1-0.45 m/s and 65-165 r/min,
+#: are enforced by the environment; the linkage also allows standing still).
+FORWARD_RANGE_MPS = (0.0, 1.0)
+SHAFT_RANGE_RPM = (0.0, 200.0)
+
+
+def _check_range(name: str, value: float, lo: float, hi: float, unit: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} = {value!r} is not a number; allowed {lo:g}..{hi:g} {unit}"
+        ) from None
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{name} = {value!r} is outside the allowed range {lo:g}..{hi:g} {unit}")
+    return v
+
+
+@dataclass(frozen=True)
+class MassProps:
+    """Mass, centre of mass in a body frame (m) and moment of inertia about it (kg m^2)."""
+
+    mass_kg: float
+    com_m: tuple[float, float]
+    inertia_kgm2: float
+
+
+def _bar(length_m: float, area_m2: float, x0_m: float = 0.0) -> MassProps:
+    """A uniform bar along the body x axis from x0 to x0 + length."""
+    m = STEEL_DENSITY_KG_M3 * area_m2 * length_m
+    return MassProps(m, (x0_m + 0.5 * length_m, 0.0), m * length_m**2 / 12.0)
+
+
+def _combine(parts: list[MassProps]) -> MassProps:
+    m = sum(p.mass_kg for p in parts)
+    cx = sum(p.mass_kg * p.com_m[0] for p in parts) / m
+    cy = sum(p.mass_kg * p.com_m[1] for p in parts) / m
+    i = sum(
+        p.inertia_kgm2 + p.mass_kg * ((p.com_m[0] - cx) ** 2 + (p.com_m[1] - cy) ** 2)
+        for p in parts
+    )
+    return MassProps(m, (cx, cy), i)
+
+
+@dataclass(frozen=True)
+class _Resultant:
+    """Loads fixed in a body, held constant in the world frame, reduced to a point O.
+
+    With arms l_i from O in body coordinates and the body at angle theta, the moment
+    about O is  sum((R l_i) x F_i) + sum(m_i) = cos(theta) P - sin(theta) Q + M,
+    P = sum(l_x F_y - l_y F_x), Q = sum(l_x F_x + l_y F_y); its work over a rotation
+    theta0 -> theta1 is [P sin(theta) + Q cos(theta)] + M (theta1 - theta0).
+    """
+
+    fx: float
+    fy: float
+    p: float
+    q: float
+    m: float
+
+    @staticmethod
+    def of(
+        local: np.ndarray, forces: np.ndarray, moments: np.ndarray, origin: tuple[float, float]
+    ) -> _Resultant:
+        """Reduce loads at body points ``local`` (k, 2) to the body point ``origin``."""
+        lx = local[:, 0] - origin[0]
+        ly = local[:, 1] - origin[1]
+        fx, fy = forces[:, 0], forces[:, 1]
+        return _Resultant(
+            float(fx.sum()),
+            float(fy.sum()),
+            float((lx * fy - ly * fx).sum()),
+            float((lx * fx + ly * fy).sum()),
+            float(moments.sum()),
+        )
+
+    def couple(self, c: float, s: float) -> float:
+        """Moment about O at orientation (cos, sin), N m."""
+        return c * self.p - s * self.q + self.m
+
+    def couple_work(self, theta0: float, theta1: float) -> float:
+        """Work of the moment about O over a rotation theta0 -> theta1, J."""
+        return (
+            self.p * (math.sin(theta1) - math.sin(theta0))
+            + self.q * (math.cos(theta1) - math.cos(theta0))
+            + self.m * (theta1 - theta0)
+        )
+
+
+class Linkage:
+    """The crank-rocker shovel mechanism on a moving carriage (pymunk).
+
+    Args:
+        crank_length_mm: crank AB (l1), 100-200 mm; the paper's kinematic set uses 115,
+            its uniform design 155-185.
+        shovel_length_mm: knife length along its profile, 150-260 mm (design: 185-230).
+        shovel_shape: ``pointed_curved``, ``pointed_straight``, ``straight_curved`` or
+            ``straight_straight``.
+        working_depth_mm: depth of the knife tip's lowest point below the soil surface,
+            90-120 mm. Sets the height of the crank shaft A above the surface, as the
+            machine's depth adjustment does, so that every geometry digs equally deep.
+        rod_length_mm, rocker_length_mm, frame_length_mm, extension_length_mm: l2, l3,
+            l4, l5, each 150-500 mm (defaults: the paper's 235, 300, 320, 350 mm).
+        knife_width_mm: full knife width across the cut, mm.
+        gauge_offset_mm: distance of the strain-gauge section above E along the bar, mm.
+        x0_m: initial forward position of the crank shaft A, m.
+        crank_angle0_rad: initial crank angle (counter-clockwise from +x); default: the
+            angle at which the tip is highest.
+        max_shaft_torque_Nm: torque limit of the shaft drive, N m. The default, 1500 N m,
+            is a stiff drive (engine flywheel behind a reduction gearbox): the links' own
+            inertia needs up to about 600 N m at 185 mm and 165 r/min, so a lower limit
+            would let the crank slow within each turn.
+        max_substep_s: largest internal pymunk step, s.
+        solver_iterations: pymunk solver iterations per step.
+
+    Raises:
+        ValueError: any argument outside its range, an unknown shape, or link lengths that
+            do not make a Grashof crank-rocker.
+    """
+
+    POINT_NAMES = ("A", "B", "C", "D", "E", "tip", "gauge")
+
+    def __init__(
+        self,
+        crank_length_mm: float = 115.0,
+        shovel_length_mm: float = 185.0,
+        shovel_shape: str = "pointed_straight",
+        working_depth_mm: float = 100.0,
+        *,
+        rod_length_mm: float = 235.0,
+        rocker_length_mm: float = 300.0,
+        frame_length_mm: float = 320.0,
+        extension_length_mm: float = 350.0,
+        knife_width_mm: float = 150.0,
+        gauge_offset_mm: float = 50.0,
+        x0_m: float = 0.0,
+        crank_angle0_rad: float | None = None,
+        max_shaft_torque_Nm: float = 1500.0,
+        max_substep_s: float = 2.5e-4,
+        solver_iterations: int = 20,
+    ) -> None:
+        l1 = _check_range("crank_length_mm", crank_length_mm, *CRANK_RANGE_MM, "mm") / 1e3
+        lk = _check_range("shovel_length_mm", shovel_length_mm, *SHOVEL_RANGE_MM, "mm") / 1e3
+        if shovel_shape not in SHAPES:
+            raise ValueError(
+                f"shovel_shape = {shovel_shape!r} is unknown; allowed: {', '.join(SHAPES)}"
+            )
+        depth = _check_range("working_depth_mm", working_depth_mm, *DEPTH_RANGE_MM, "mm") / 1e3
+        l2 = _check_range("rod_length_mm", rod_length_mm, *LINK_RANGE_MM, "mm") / 1e3
+        l3 = _check_range("rocker_length_mm", rocker_length_mm, *LINK_RANGE_MM, "mm") / 1e3
+        l4 = _check_range("frame_length_mm", frame_length_mm, *LINK_RANGE_MM, "mm") / 1e3
+        l5 = _check_range("extension_length_mm", extension_length_mm, *LINK_RANGE_MM, "mm") / 1e3
+        width = _check_range("knife_width_mm", knife_width_mm, 20.0, 600.0, "mm") / 1e3
+        gauge = _check_range("gauge_offset_mm", gauge_offset_mm, *GAUGE_RANGE_MM, "mm") / 1e3
+        if gauge >= l5:
+            raise ValueError(
+                f"gauge_offset_mm = {gauge_offset_mm!r} must be less than "
+                f"extension_length_mm = {extension_length_mm!r} (the gauge sits on CE)"
+            )
+        self.max_substep_s = _check_range("max_substep_s", max_substep_s, 1e-5, 2e-3, "s")
+        self.max_shaft_torque_Nm = _check_range(
+            "max_shaft_torque_Nm", max_shaft_torque_Nm, 1.0, 1e5, "N m"
+        )
+        self.fourbar = geometry.FourBar(l1=l1, l2=l2, l3=l3, l4=l4, l5=l5)
+        self.fourbar.check()
+        self.knife: Knife = make_knife(shovel_shape, lk, width_m=width)
+        self.shovel_shape = shovel_shape
+        self.working_depth_m = depth
+        self.gauge_offset_m = gauge
+
+        tip_uv = self.knife.tip_uv
+        self.tip_lowest_crank_angle_rad, y_low = geometry.lowest_point(self.fourbar, tip_uv)
+        #: Height of the crank shaft A above the soil surface, m.
+        self.shaft_height_m = -depth - y_low
+        if crank_angle0_rad is None:
+            th = np.linspace(0.0, 2 * np.pi, 720, endpoint=False)
+            ys = geometry.knife_point(self.fourbar, th, tip_uv)[:, 1]
+            crank_angle0_rad = float(th[int(np.argmax(ys))])
+        self._theta0 = float(crank_angle0_rad)
+
+        self._forward_mps = 0.0
+        self._shaft_rads = 0.0
+        self._build_space(x0_m, int(solver_iterations))
+        self._loads: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._flatten_loads()
+        self.time_s = 0.0
+        #: Mean shaft torque over the last step, N m (positive: driving the crank).
+        self.shaft_torque_Nm = 0.0
+        #: Mean bending moment of the shovel bar at the gauge over the last step, N m.
+        self.bending_moment_Nm = 0.0
+
+    # ------------------------------------------------------------------ construction
+    def _rod_local(self, uv: np.ndarray) -> tuple[float, float]:
+        """Knife-frame (u, v) to rod-body coordinates (x along B->C from B)."""
+        fb = self.fourbar
+        # v is the rod axis turned clockwise by 90 deg, i.e. -y in the rod frame.
+        return (fb.l2 + fb.l5 + float(uv[0]), -float(uv[1]))
+
+    def _build_space(self, x0_m: float, iterations: int) -> None:
+        fb = self.fourbar
+        space = pymunk.Space()
+        space.gravity = (0.0, -GRAVITY_MPS2)
+        space.iterations = iterations
+        self.space = space
+
+        carriage = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        carriage.position = (float(x0_m), float(self.shaft_height_m))
+        self.carriage = carriage
+
+        crank_mp = _bar(fb.l1, CRANK_AREA_M2)
+        rocker_mp = _bar(fb.l3, ROCKER_AREA_M2)
+        # The rod: bar from B (x = 0) to E (x = l2 + l5), plus the knife beyond E.
+        kmass, kcom, kinertia = self.knife.mass_properties()
+        knife_mp = MassProps(kmass, self._rod_local(kcom), kinertia)
+        rod_mp = _combine([_bar(fb.l2 + fb.l5, ROD_AREA_M2), knife_mp])
+        # The part beyond the gauge section: bar from the gauge to E, and the knife.
+        xg = fb.l2 + fb.l5 - self.gauge_offset_m
+        self._gauge_x_local = xg
+        self.distal_mass = _combine([_bar(self.gauge_offset_m, ROD_AREA_M2, xg), knife_mp])
+        self.mass_properties = {"crank": crank_mp, "rod": rod_mp, "rocker": rocker_mp}
+
+        def body(mp: MassProps) -> pymunk.Body:
+            b = pymunk.Body(mp.mass_kg, mp.inertia_kgm2)
+            b.center_of_gravity = mp.com_m
+            return b
+
+        self.crank, self.rod, self.rocker = body(crank_mp), body(rod_mp), body(rocker_mp)
+        d_local = tuple(float(v) for v in fb.frame_vector)
+        self._d_local = d_local
+        self._joints = joints = [
+            pymunk.PivotJoint(carriage, self.crank, (0.0, 0.0), (0.0, 0.0)),
+            pymunk.PivotJoint(self.crank, self.rod, (fb.l1, 0.0), (0.0, 0.0)),
+            pymunk.PivotJoint(self.rod, self.rocker, (fb.l2, 0.0), (fb.l3, 0.0)),
+            pymunk.PivotJoint(carriage, self.rocker, d_local, (0.0, 0.0)),
+        ]
+        for j in joints:
+            j.collide_bodies = False
+        self.motor = pymunk.SimpleMotor(self.crank, carriage, 0.0)
+        self.motor.max_force = self.max_shaft_torque_Nm
+        space.add(carriage, self.crank, self.rod, self.rocker, *joints, self.motor)
+        self._bias_h = -1.0
+        self._mass_cache = [
+            (b, b.mass, b.moment, tuple(b.center_of_gravity))
+            for b in (self.crank, self.rod, self.rocker)
+        ]
+        self._place(self._theta0, 0.0, 0.0)
+
+    def _place(self, theta1: float, omega1: float, forward_mps: float) -> None:
+        """Put every body at the loop-closure solution for ``theta1`` with consistent velocities."""
+        fb = self.fourbar
+        a = np.array(self.carriage.position)
+        h = 1e-6
+        s0 = geometry.solve(fb, theta1)
+        sp, sm = geometry.solve(fb, theta1 + h), geometry.solve(fb, theta1 - h)
+        dth2 = (sp["theta2"] - sm["theta2"]) / (2 * h)
+        dth3 = (sp["theta3"] - sm["theta3"]) / (2 * h)
+        self.carriage.velocity = (forward_mps, 0.0)
+        specs = (
+            (self.crank, np.zeros(2), theta1, 1.0),
+            (self.rod, s0["B"], float(s0["theta2"]), float(dth2)),
+            (self.rocker, s0["D"], float(s0["theta3"]), float(dth3)),
+        )
+        for b, origin, ang, dang in specs:
+            b.position = tuple(a + origin)
+            b.angle = ang
+            b.angular_velocity = omega1 * dang
+        # Centre-of-gravity velocities from finite differences of their positions.
+        for b, key_origin, key_angle in (
+            (self.crank, None, None),
+            (self.rod, "B", "theta2"),
+            (self.rocker, "D", "theta3"),
+        ):
+            cg = np.array(b.center_of_gravity)
+
+            def cg_world(s: dict, th: float, cg=cg, key_origin=key_origin, key_angle=key_angle):
+                o = np.zeros(2) if key_origin is None else np.asarray(s[key_origin])
+                ang = th if key_angle is None else float(s[key_angle])
+                c, si = math.cos(ang), math.sin(ang)
+                return o + np.array([c * cg[0] - si * cg[1], si * cg[0] + c * cg[1]])
+
+            v = (cg_world(sp, theta1 + h) - cg_world(sm, theta1 - h)) / (2 * h) * omega1
+            b.velocity = (float(v[0] + forward_mps), float(v[1]))
+        self.space.reindex_static()
+
+    # ------------------------------------------------------------------ commands
+    def set_speeds(self, forward_mps: float, shaft_rpm: float) -> None:
+        """Set the carriage's forward speed (m/s) and the shaft motor's speed (r/min).
+
+        Both take effect at the next step: the carriage is kinematic, the motor holds the
+        new rate within its torque limit. Raises ``ValueError`` for a negative, NaN or
+        out-of-range speed.
+        """
+        v = _check_range("forward_mps", forward_mps, *FORWARD_RANGE_MPS, "m/s")
+        n = _check_range("shaft_rpm", shaft_rpm, *SHAFT_RANGE_RPM, "r/min")
+        self._forward_mps = v
+        self._shaft_rads = n * 2.0 * math.pi / 60.0
+        self.carriage.velocity = (v, 0.0)
+        self.motor.rate = self._shaft_rads
+
+    def start_at_speed(self) -> None:
+        """Give every body the velocity of steady motion at the current set speeds."""
+        self._place(self.crank_angle_rad, self._shaft_rads, self._forward_mps)
+
+    def _named_point_local(self, name: str) -> tuple[float, float]:
+        fb = self.fourbar
+        if name == "tip":
+            return self._rod_local(self.knife.tip_uv)
+        if name == "E":
+            return (fb.l2 + fb.l5, 0.0)
+        if name == "gauge":
+            return (self._gauge_x_local, 0.0)
+        raise KeyError(name)
+
+    def apply_force(
+        self,
+        name: str,
+        force_N: tuple[float, float] | np.ndarray,
+        at_m: tuple[float, float] | np.ndarray | None = None,
+        moment_Nm: float = 0.0,
+    ) -> None:
+        """Hold an external load on the rod/knife body until it is changed or cleared.
+
+        Args:
+            name: ``"tip"``, ``"E"`` or ``"gauge"`` (applied at that point), or any other
+                key, in which case ``at_m`` gives the world point where it acts now; the
+                point then moves with the body.
+            force_N: (fx, fy) in the world frame, N; held constant in the world frame.
+            at_m: world point, m (required for names other than the three points).
+            moment_Nm: an added couple, N m, counter-clockwise positive.
+        """
+        f = np.asarray(force_N, dtype=float).reshape(1, 2)
+        if not np.all(np.isfinite(f)) or not math.isfinite(float(moment_Nm)):
+            raise ValueError(f"force_N = {force_N!r}, moment_Nm = {moment_Nm!r} must be finite")
+        if at_m is None:
+            try:
+                local = np.array([self._named_point_local(name)])
+            except KeyError:
+                raise ValueError(
+                    f"apply_force name = {name!r} needs at_m (a world point); named points "
+                    f"are 'tip', 'E', 'gauge'"
+                ) from None
+        else:
+            local = self._world_to_rod(np.asarray(at_m, dtype=float).reshape(1, 2))
+        self._loads[name] = (local, f, np.array([float(moment_Nm)]))
+        self._flatten_loads()
+
+    def set_distributed_load(
+        self, name: str, points_m: np.ndarray, forces_N: np.ndarray, moments_Nm: np.ndarray
+    ) -> None:
+        """Hold many point loads on the rod/knife body under one key (e.g. the soil's).
+
+        ``points_m`` (k, 2) world points where they act now, ``forces_N`` (k, 2) world
+        forces, ``moments_Nm`` (k,) couples. They move with the body until replaced.
+        """
+        p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        f = np.asarray(forces_N, dtype=float).reshape(-1, 2)
+        m = np.asarray(moments_Nm, dtype=float).reshape(-1)
+        if not (len(p) == len(f) == len(m)):
+            raise ValueError(
+                f"points_m, forces_N, moments_Nm have {len(p)}, {len(f)}, {len(m)} rows; "
+                f"they must match"
+            )
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
+            raise ValueError(f"distributed load {name!r} contains NaN or inf")
+        self._loads[name] = (self._world_to_rod(p), f, m)
+        self._flatten_loads()
+
+    def clear_loads(self, name: str | None = None) -> None:
+        """Remove one held load by name, or all of them."""
+        if name is None:
+            self._loads.clear()
+        else:
+            self._loads.pop(name, None)
+        self._flatten_loads()
+
+    def _flatten_loads(self) -> None:
+        """Reduce the held loads to resultants for the rod and the part beyond the gauge."""
+        held = list(self._loads.values())
+        if held:
+            local = np.concatenate([x[0] for x in held])
+            forces = np.concatenate([x[1] for x in held])
+            moments = np.concatenate([x[2] for x in held])
+        else:
+            local, forces, moments = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
+        self._res_rod = _Resultant.of(local, forces, moments, self.mass_properties["rod"].com_m)
+        beyond = local[:, 0] > self._gauge_x_local
+        self._res_distal = _Resultant.of(
+            local[beyond], forces[beyond], moments[beyond], self.distal_mass.com_m
+        )
+
+    def _world_to_rod(self, p: np.ndarray) -> np.ndarray:
+        b = self.rod
+        c, s = math.cos(b.angle), math.sin(b.angle)
+        d = p - np.array(b.position)
+        return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+
+    # ------------------------------------------------------------------ stepping
+    def _energy(self) -> tuple[float, float]:
+        """(kinetic energy in the carriage frame, potential energy), J."""
+        vcx = self.carriage.velocity[0]
+        ke = 0.0
+        pe = 0.0
+        for b, m, i, (cx, cy) in self._mass_cache:
+            vx, vy = b.velocity
+            ke += 0.5 * (m * ((vx - vcx) ** 2 + vy**2) + i * b.angular_velocity**2)
+            pe += m * GRAVITY_MPS2 * b.local_to_world((cx, cy))[1]
+        return ke, pe
+
+    def _set_joint_bias(self, h: float) -> None:
+        """Joint drift correction: about ``JOINT_CORRECTION`` of the error per substep h."""
+        if h == self._bias_h:
+            return
+        # pymunk's error_bias is the fraction of error left after one second.
+        bias = max(math.exp(math.log(1.0 - JOINT_CORRECTION) / h), 1e-300)
+        for c in self._joints:
+            c.error_bias = bias
+        self._bias_h = h
+
+    def _potential_and_rod_pose(self, theta1: float) -> tuple[float, np.ndarray, float]:
+        """(potential energy J, rod centre of gravity relative to A m, rod angle rad) at
+        crank angle theta1, from the closed-form kinematics."""
+        sol = geometry.solve(self.fourbar, theta1)
+        pe = 0.0
+        rod_cog = np.zeros(2)
+        for b, origin, ang in (
+            (self.crank, np.zeros(2), theta1),
+            (self.rod, sol["B"], float(sol["theta2"])),
+            (self.rocker, sol["D"], float(sol["theta3"])),
+        ):
+            c, s = math.cos(ang), math.sin(ang)
+            cgx, cgy = b.center_of_gravity
+            cog = origin + np.array([c * cgx - s * cgy, s * cgx + c * cgy])
+            pe += b.mass * GRAVITY_MPS2 * cog[1]
+            if b is self.rod:
+                rod_cog = cog
+        return pe, rod_cog, float(sol["theta2"])
+
+    def _quasi_static_torque(self) -> float:
+        """Motor torque that holds the mechanism still: dPE/dtheta1 minus the loads'
+        generalised force (used for the sign when the crank does not turn)."""
+        th = self.crank_angle_rad
+        res = self._res_rod
+        h = 1e-6
+        pe_p, cog_p, a_p = self._potential_and_rod_pose(th + h)
+        pe_m, cog_m, a_m = self._potential_and_rod_pose(th - h)
+        work = res.fx * (cog_p[0] - cog_m[0]) + res.fy * (cog_p[1] - cog_m[1])
+        work += res.couple_work(a_m, a_p)
+        return (pe_p - pe_m - work) / (2 * h)
+
+    def step(self, dt_s: float) -> None:
+        """Advance the mechanism by ``dt_s`` seconds (substepped at ``max_substep_s``).
+
+        Afterwards ``shaft_torque_Nm`` and ``bending_moment_Nm`` hold the means over the
+        step (see the module docstring for how each is obtained).
+        """
+        dt = float(dt_s)
+        if not (math.isfinite(dt) and 0.0 < dt <= 0.01):
+            raise ValueError(f"dt_s = {dt_s!r} must be a finite time step in (0, 0.01] s")
+        n = max(1, math.ceil(dt / self.max_substep_s - 1e-9))
+        h = dt / n
+        self._set_joint_bias(h)
+        rod = self.rod
+        space = self.space
+        motor = self.motor
+        res = self._res_rod
+        dm = self.distal_mass
+        ke0, pe0 = self._energy()
+        ang0 = rod.angle
+        crank0 = self.crank.angle
+        w_rod0 = rod.angular_velocity
+        cog0 = rod.local_to_world(rod.center_of_gravity)
+        vd0 = rod.velocity_at_local_point(dm.com_m)
+        xc0 = self.carriage.position[0]
+        impulse = 0.0
+        force = (res.fx, res.fy)
+        for _ in range(n):
+            # The held loads as one force at the centre of gravity and one couple.
+            c, s = rod.rotation_vector
+            rod.force = force
+            rod.torque = res.couple(c, s)
+            space.step(h)
+            impulse += motor.impulse
+        ke1, pe1 = self._energy()
+        dxc = self.carriage.position[0] - xc0
+        cog1 = rod.local_to_world(rod.center_of_gravity)
+        # Work of the loads in the carriage frame: the force on the centre of gravity's
+        # relative displacement plus the couple integrated over the rotation (exact for
+        # loads held constant in the world frame).
+        work = res.fx * (cog1[0] - cog0[0] - dxc) + res.fy * (cog1[1] - cog0[1])
+        work += res.couple_work(ang0, rod.angle)
+        dcrank = self.crank.angle - crank0
+        if abs(dcrank) > 1e-9:
+            balance = (ke1 - ke0 + pe1 - pe0 - work) / dcrank
+        else:
+            balance = self._quasi_static_torque()
+        self.shaft_torque_Nm = math.copysign(impulse / dt, balance)
+        # Bending moment at the gauge: Newton-Euler of the part beyond it, step means.
+        alpha = (rod.angular_velocity - w_rod0) / dt
+        vd1 = rod.velocity_at_local_point(dm.com_m)
+        ax, ay = (vd1[0] - vd0[0]) / dt, (vd1[1] - vd0[1]) / dt
+        mid = 0.5 * (rod.angle + ang0)
+        c, s = math.cos(mid), math.sin(mid)
+        rd = self._res_distal
+        # Arm from the distal centre of mass to the gauge point, mid-step orientation.
+        ux, uy = self._gauge_x_local - dm.com_m[0], -dm.com_m[1]
+        rgx, rgy = c * ux - s * uy, s * ux + c * uy
+        # Reaction of the proximal bar on the distal part: F_r = m a - m g - sum F_ext.
+        frx = dm.mass_kg * ax - rd.fx
+        fry = dm.mass_kg * (ay + GRAVITY_MPS2) - rd.fy
+        mb = rd.couple(c, s) - dm.inertia_kgm2 * alpha
+        self.bending_moment_Nm = mb + rgx * fry - rgy * frx
+        self.time_s += dt
+
+    # ------------------------------------------------------------------ read-out
+    @property
+    def crank_angle_rad(self) -> float:
+        """Crank angle relative to the carriage, rad, counter-clockwise from +x, unwrapped."""
+        return float(self.crank.angle - self.carriage.angle)
+
+    @property
+    def forward_mps(self) -> float:
+        """Commanded (and actual: the carriage is kinematic) forward speed, m/s."""
+        return self._forward_mps
+
+    @property
+    def shaft_rpm(self) -> float:
+        """Commanded shaft speed, r/min."""
+        return self._shaft_rads * 60.0 / (2.0 * math.pi)
+
+    @property
+    def crank_speed_rpm(self) -> float:
+        """Actual crank speed relative to the carriage, r/min (below the command when the
+        motor's torque limit is reached)."""
+        w = self.crank.angular_velocity - self.carriage.angular_velocity
+        return w * 60.0 / (2.0 * math.pi)
+
+    @property
+    def x_m(self) -> float:
+        """Forward position of the crank shaft A, m."""
+        return float(self.carriage.position[0])
+
+    @property
+    def pitch_mm(self) -> float:
+        """Bite pitch: forward travel per crank turn, V * 60 / N, mm (inf at N = 0)."""
+        n = self.shaft_rpm
+        return self._forward_mps * 60.0 / n * 1e3 if n > 0 else math.inf
+
+    @property
+    def tip_lowest_depth_mm(self) -> float:
+        """Depth of the tip's lowest point below the surface over a crank turn, mm."""
+        return self.working_depth_m * 1e3
+
+    @property
+    def shaft_power_W(self) -> float:
+        """Mean shaft power over the last step: torque times crank speed, W."""
+        return self.shaft_torque_Nm * (self.crank.angular_velocity - self.carriage.angular_velocity)
+
+    def positions(self) -> dict[str, tuple[float, float]]:
+        """World positions of A, B, C, D, E, the knife tip and the gauge point, m."""
+        fb = self.fourbar
+        rod = self.rod
+        out = {
+            "A": tuple(self.carriage.position),
+            "D": tuple(self.carriage.local_to_world(self._d_local)),
+            "B": tuple(rod.position),
+            "C": tuple(rod.local_to_world((fb.l2, 0.0))),
+            "E": tuple(rod.local_to_world((fb.l2 + fb.l5, 0.0))),
+            "tip": tuple(rod.local_to_world(self._named_point_local("tip"))),
+            "gauge": tuple(rod.local_to_world((self._gauge_x_local, 0.0))),
+        }
+        return {k: (float(v[0]), float(v[1])) for k, v in out.items()}
+
+    def knife_polyline_m(self) -> np.ndarray:
+        """The knife polyline in world coordinates, (n + 1, 2) m, E first, tip last."""
+        pts = [self._rod_local(p) for p in self.knife.points_uv]
+        return np.array([tuple(self.rod.local_to_world(p)) for p in pts])
+
+    def rod_body_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """Pose (x, y, theta) and velocity (vx, vy, omega) of the rod body's origin B.
+
+        The knife and bar polylines of ``tool_polylines_local`` are fixed in this frame.
+        """
+        rod = self.rod
+        v = rod.velocity_at_local_point((0.0, 0.0))
+        return (
+            np.array([rod.position[0], rod.position[1], rod.angle]),
+            np.array([v[0], v[1], rod.angular_velocity]),
+        )
+
+    def tool_polylines_local(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Polylines fixed to the rod body (its frame: origin B, x along B->C), metres.
+
+        ``"knife"``: the knife profile and its per-segment widths; ``"bar"``: the shovel
+        bar from C down to E (40 mm wide across the cut).
+        """
+        fb = self.fourbar
+        knife = np.array([self._rod_local(p) for p in self.knife.points_uv])
+        bar = np.array([[fb.l2, 0.0], [fb.l2 + 0.5 * fb.l5, 0.0], [fb.l2 + fb.l5, 0.0]])
+        return {"knife": (knife, self.knife.width_m.copy()), "bar": (bar, np.full(2, 0.040))}
