@@ -1,0 +1,96 @@
+"""Column indices of the flat state arrays shared by the kernels (compile-time constants).
+
+Particle float array ``P`` (shape (N, NPF), float64) and int array ``Q`` (shape (N, NPI),
+int64); the bond arrays; the parameter vector ``prm`` (float64) and the counters (int64).
+"""
+
+# particle floats
+X, Y, VX, VY, W, TH, FX, FY, TQ, R, M, IM, II, XR, YR, VPX, VPY, WP = range(18)
+NPF = 18
+# VX, VY, W hold the half-step velocities during the force evaluation (their product with
+# dt is the exact displacement, used by the incremental springs); VPX, VPY, WP hold the
+# predicted full-step velocities v_half + dt/2 F_prev/m, used by the dashpots so that the
+# damping is second-order accurate.
+
+# particle ints
+AWAKE, QUIET, NB0, NBB = range(4)
+NPI = 4
+
+# bond property floats
+B_KN, B_KS, B_KB, B_CN, B_CS, B_CB, B_AREA, B_INER, B_RB, B_SIG, B_TAU, B_D0, B_TH0 = range(13)
+NBP = 13
+# bond state floats
+BF_N, BF_S, BF_M = range(3)
+NBF = 3
+# bond status
+BOND_INTACT, BOND_TENSION, BOND_SHEAR = 0, 1, 2
+
+# tool segment floats: local end points, half thickness
+S_AX, S_AY, S_BX, S_BY, S_HALF = range(5)
+NSF = 5
+# tool segment ints: tool index, has a predecessor on the same tool
+S_TOOL, S_PRED = range(2)
+NSI = 2
+# segment world state at the current substep
+SW_AX, SW_AY, SW_BX, SW_BY, SW_OX, SW_OY, SW_VX, SW_VY, SW_W = range(9)
+NSW = 9
+
+# parameter vector
+(
+    P_GX,
+    P_GY,
+    P_E_SS,
+    P_G_SS,
+    P_MU_SS,
+    P_MUR_SS,
+    P_AL_SS,
+    P_E_ST,
+    P_G_ST,
+    P_MU_ST,
+    P_MUR_ST,
+    P_AL_ST,
+    P_ETA_R,
+    P_SKIN,
+    P_RMAX,
+    P_BIN_L,
+    P_FLOOR,
+    P_WALL_L,
+    P_WALL_R,
+    P_WALL_F,
+    P_GX0,
+    P_GY0,
+    P_GCS,
+    P_GNX,
+    P_GNY,
+    P_LDAMP,
+    P_SLEEP,
+    P_V_SLEEP,
+    P_V_WAKE,
+    P_D_SLEEP,
+    P_D_WAKE,
+    P_Q_SLEEP,
+    P_SLEEP_EVERY,
+) = range(33)
+NPRM = 33
+
+# counters
+(
+    C_NPAIR,
+    C_NREBUILD,
+    C_BREAK_T,
+    C_BREAK_S,
+    C_ERR,
+    C_NACT_P,
+    C_NACT_PAIR,
+    C_NACT_BOND,
+    C_STEP,
+    C_REFRESH,
+    C_LATE_WAKE,
+    C_NWAKE,
+    C_NSLEEP,
+) = range(13)
+NCNT = 13
+
+ERR_PAIR_CAPACITY = 1
+ERR_NONFINITE = 2
+ERR_CELL_CROWDED = 3

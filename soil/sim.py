@@ -1,0 +1,462 @@
+"""The soil simulation object the env drives: :class:`SoilSim`."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import layout as L
+from ._jit import set_threads
+from .grid import grid_params
+from .params import SoilParams
+from .step import advance_kernel, rebuild, refresh_active
+from .tools import Loads, Tool, pack_tools
+
+#: Sleeping thresholds (documented in soil.step and docs/soil.md).
+SLEEP_SPEED_M_S = 0.01
+WAKE_SPEED_M_S = 0.02
+SLEEP_DISTANCE_M = 0.10
+WAKE_DISTANCE_M = 0.06
+SLEEP_CHECKS = 20
+SLEEP_EVERY_SUBSTEPS = 5
+#: Verlet skin as a fraction of the mean radius.
+SKIN_FRACTION = 0.5
+#: Pair-list capacity per particle (half list; a dense plane packing has about 3).
+PAIRS_PER_PARTICLE = 8
+#: Height of the neighbour grid above the soil surface (m); higher particles are clamped
+#: into the top cells (correct, only slower).
+GRID_HEADROOM_M = 0.5
+#: Correlation length of the soil-variation random field along the bin (m).
+VARIATION_LENGTH_M = 0.25
+VARIATION_MODES = 32
+
+
+def variation_field(x_m: np.ndarray, variation: float, rng: np.random.Generator) -> np.ndarray:
+    """Smooth log-normal scale factors s(x) with mean 1 along the bin.
+
+    ``g(x) = sqrt(2/M) sum_m cos(k_m x + phi_m)`` with ``k_m ~ N(0, 1/l^2)`` and
+    ``phi_m ~ U(0, 2 pi)`` (random Fourier features: a stationary Gaussian field with unit
+    variance and covariance exp(-dx^2 / 2 l^2), l = VARIATION_LENGTH_M), then
+    ``s = exp(variation g - variation^2 / 2)``. ``variation`` is the standard deviation of
+    ln s.
+    """
+    k = rng.normal(0.0, 1.0 / VARIATION_LENGTH_M, VARIATION_MODES)
+    phi = rng.uniform(0.0, 2.0 * math.pi, VARIATION_MODES)
+    g = math.sqrt(2.0 / VARIATION_MODES) * np.cos(np.outer(x_m, k) + phi).sum(axis=1)
+    return np.exp(variation * g - 0.5 * variation**2)
+
+
+class SoilSim:
+    """A bonded-particle soil bed with rigid tools, advanced in batches of substeps.
+
+    Args:
+        bed: a :class:`soil.Bed` (from :func:`soil.build_bed`); it is copied, not modified.
+        tools: the rigid polyline tools (knife, rod), in the order poses are given.
+        dt_s: DEM time step (s); ``None`` takes ``params.stable_dt_s()``. A larger value
+            than the stable one raises ValueError.
+        variation: standard deviation of ln(scale) of the smooth random field that scales
+            bond stiffness and strength along the bin (-), 0 (default) turns it off.
+        rng: numpy Generator or int seed for the variation field (required if variation > 0).
+        sleep: let particles far from the tools sleep (see soil.step).
+        walls: which bin walls act: any of ``"floor", "left", "right"``.
+        threads: numba thread count to set (None keeps the current one).
+        local_damping: Cundall local damping factor in [0, 1) (0 in normal use; the bed
+            builder uses it to settle quickly).
+    """
+
+    def __init__(
+        self,
+        bed,
+        tools: list[Tool] | tuple[Tool, ...] = (),
+        dt_s: float | None = None,
+        variation: float = 0.0,
+        rng: np.random.Generator | int | None = None,
+        sleep: bool = True,
+        walls: tuple[str, ...] = ("floor", "left", "right"),
+        threads: int | None = None,
+        local_damping: float = 0.0,
+    ) -> None:
+        p: SoilParams = bed.params
+        self.params = p
+        self.bed = bed
+        self.tools = list(tools)
+        set_threads(threads)
+        if not (np.isfinite(variation) and 0.0 <= variation <= 1.0):
+            raise ValueError(f"variation={variation!r} must be in [0, 1]")
+        if not (np.isfinite(local_damping) and 0.0 <= local_damping < 1.0):
+            raise ValueError(f"local_damping={local_damping!r} must be in [0, 1)")
+        for w in walls:
+            if w not in ("floor", "left", "right"):
+                raise ValueError(f"walls={walls!r}: each must be 'floor', 'left' or 'right'")
+        n = bed.n_particles
+        self.n = n
+        pos = bed.positions_m
+        # -- soil variation along x at each bond's midpoint
+        nb = bed.bond_ij.shape[0]
+        if variation > 0.0:
+            if rng is None:
+                raise ValueError("rng=None: a Generator or int seed is required when variation > 0")
+            gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+            xm = 0.5 * (pos[bed.bond_ij[:, 0], 0] + pos[bed.bond_ij[:, 1], 0])
+            scale = variation_field(xm, variation, gen)
+        else:
+            scale = np.ones(nb)
+        s_max = float(scale.max()) if nb else 1.0
+        self.dt_max_s = p.stable_dt_s(max(s_max, 1.0))
+        if dt_s is None:
+            dt_s = self.dt_max_s
+        if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"dt_s={dt_s!r} must be a finite number > 0")
+        if dt_s > self.dt_max_s * (1.0 + 1e-12):
+            raise ValueError(
+                f"dt_s={dt_s!r} is above the stable time step {self.dt_max_s:.6g} s "
+                "(range (0, stable]); see SoilParams.stable_dt_s"
+            )
+        self.dt_s = float(dt_s)
+        self.bond_scale = scale
+
+        # -- particles
+        r = bed.radii_m.astype(np.float64)
+        P = np.zeros((n, L.NPF))
+        P[:, L.X] = pos[:, 0]
+        P[:, L.Y] = pos[:, 1]
+        P[:, L.VX] = bed.velocities_m_s[:, 0]
+        P[:, L.VY] = bed.velocities_m_s[:, 1]
+        P[:, L.W] = bed.omega_rad_s
+        P[:, L.TH] = bed.theta_rad
+        P[:, L.R] = r
+        m = 4.0 / 3.0 * math.pi * r**3 * p.density_kg_m3
+        inertia = 0.4 * m * r**2
+        P[:, L.M] = m
+        P[:, L.IM] = 1.0 / m
+        P[:, L.II] = 1.0 / inertia
+        Q = np.zeros((n, L.NPI), dtype=np.int64)
+        Q[:, L.AWAKE] = 1
+        self.P, self.Q = P, Q
+
+        # -- bonds
+        bij = bed.bond_ij.astype(np.int64).reshape(-1, 2)
+        bp = np.zeros((nb, L.NBP))
+        if nb:
+            i, j = bij[:, 0], bij[:, 1]
+            rb = p.bonding_ratio * np.minimum(r[i], r[j])
+            area = math.pi * rb**2
+            iner = math.pi * rb**4 / 4.0
+            mstar = m[i] * m[j] / (m[i] + m[j])
+            istar = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
+            bp[:, L.B_KN] = p.bond_kn_Pa_m * area * scale
+            bp[:, L.B_KS] = p.bond_ks_Pa_m * area * scale
+            bp[:, L.B_KB] = p.bond_kn_Pa_m * iner * scale
+            z = p.bond_damping
+            bp[:, L.B_CN] = 2.0 * z * np.sqrt(bp[:, L.B_KN] * mstar)
+            bp[:, L.B_CS] = 2.0 * z * np.sqrt(bp[:, L.B_KS] * mstar)
+            bp[:, L.B_CB] = 2.0 * z * np.sqrt(bp[:, L.B_KB] * istar)
+            bp[:, L.B_AREA] = area
+            bp[:, L.B_INER] = iner
+            bp[:, L.B_RB] = rb
+            bp[:, L.B_SIG] = p.bond_sigma_Pa * scale
+            bp[:, L.B_TAU] = p.bond_tau_Pa * scale
+            bp[:, L.B_D0] = bed.bond_d0_m
+            bp[:, L.B_TH0] = bed.bond_dtheta0_rad
+            np.add.at(Q[:, L.NB0], i, 1)
+            np.add.at(Q[:, L.NB0], j, 1)
+        self.bond_ij = bij
+        self.bond_p = bp
+        self.bond_f = np.zeros((nb, L.NBF))
+        self.bond_f[:, L.BF_S] = bed.bond_shear_N if nb else 0.0
+        self.bond_st = np.zeros(nb, dtype=np.int64)
+
+        # -- tools
+        seg, seg_i, seg_scale, owners, mids = pack_tools(self.tools, p.slab_thickness_m)
+        self.seg, self.seg_i = seg, seg_i
+        self.seg_scale, self._owners, self._mid_local = seg_scale, owners, mids
+        ns = seg.shape[0]
+        self.tool_q = np.zeros((len(self.tools), 6))
+        self.segw = np.zeros((ns, L.NSW))
+        self.th_t = np.zeros((ns, n))
+        self.th_r = np.zeros((ns, n))
+        self.seg_load = np.zeros((ns, 3))
+
+        # -- contacts, grid, counters
+        cap = PAIRS_PER_PARTICLE * n + 16
+        self.pair_ij = np.zeros((cap, 2), dtype=np.int64)
+        self.pair_h = np.zeros((cap, 2))
+        npt = bed.pair_ij.shape[0]
+        self.pair_ij[:npt] = bed.pair_ij
+        self.pair_h[:npt] = bed.pair_h
+        self.new_ij = np.zeros_like(self.pair_ij)
+        self.new_h = np.zeros_like(self.pair_h)
+        self.wall_h = bed.wall_h.copy()
+        r_max = float(r.max()) if n else p.radius_m
+        skin = SKIN_FRACTION * p.radius_m
+        x0, y0, cs, gnx, gny = grid_params(
+            -0.1, bed.length_m + 0.1, -bed.depth_m - 0.05, GRID_HEADROOM_M, r_max, skin
+        )
+        self.cell_start = np.zeros(gnx * gny + 1, dtype=np.int64)
+        self.cell_list = np.zeros(n, dtype=np.int64)
+        self.cell_idx = np.zeros(n, dtype=np.int64)
+        self.dmin = np.zeros(n)
+        self.act_p = np.zeros(n, dtype=np.int64)
+        self.act_pair = np.zeros(cap, dtype=np.int64)
+        self.act_bond = np.zeros(nb, dtype=np.int64)
+        mod = p.moduli()
+        al_ss, al_st = p.damping_alphas()
+        prm = np.zeros(L.NPRM)
+        prm[L.P_GX] = 0.0
+        prm[L.P_GY] = -p.gravity_m_s2
+        prm[L.P_E_SS], prm[L.P_G_SS] = mod["e_ss"], mod["g_ss"]
+        prm[L.P_E_ST], prm[L.P_G_ST] = mod["e_st"], mod["g_st"]
+        prm[L.P_MU_SS], prm[L.P_MU_ST] = p.friction_soil, p.friction_steel
+        prm[L.P_MUR_SS], prm[L.P_MUR_ST] = p.rolling_soil, p.rolling_steel
+        prm[L.P_AL_SS], prm[L.P_AL_ST] = al_ss, al_st
+        prm[L.P_ETA_R] = p.rolling_damping
+        prm[L.P_SKIN] = skin
+        prm[L.P_RMAX] = r_max
+        prm[L.P_BIN_L] = bed.length_m
+        prm[L.P_FLOOR] = -bed.depth_m
+        prm[L.P_WALL_F] = 1.0 if "floor" in walls else 0.0
+        prm[L.P_WALL_L] = 1.0 if "left" in walls else 0.0
+        prm[L.P_WALL_R] = 1.0 if "right" in walls else 0.0
+        prm[L.P_GX0], prm[L.P_GY0], prm[L.P_GCS] = x0, y0, cs
+        prm[L.P_GNX], prm[L.P_GNY] = gnx, gny
+        prm[L.P_LDAMP] = local_damping
+        prm[L.P_SLEEP] = 1.0 if sleep else 0.0
+        prm[L.P_V_SLEEP] = SLEEP_SPEED_M_S
+        prm[L.P_V_WAKE] = WAKE_SPEED_M_S
+        prm[L.P_D_SLEEP] = SLEEP_DISTANCE_M
+        prm[L.P_D_WAKE] = WAKE_DISTANCE_M
+        prm[L.P_Q_SLEEP] = SLEEP_CHECKS
+        prm[L.P_SLEEP_EVERY] = SLEEP_EVERY_SUBSTEPS
+        self.prm = prm
+        self.cnt = np.zeros(L.NCNT, dtype=np.int64)
+        self.cnt[L.C_NPAIR] = npt
+        self.time_s = 0.0
+        rebuild(self.P, n, prm, self.cell_start, self.cell_list, self.cell_idx, self.pair_ij,
+                self.pair_h, self.new_ij, self.new_h, self.cnt)
+        self._check_error()
+        refresh_active(n, Q, self.pair_ij, self.bond_ij, self.bond_st, self.act_p,
+                       self.act_pair, self.act_bond, self.cnt)
+        self._initial = self.copy_state()
+
+    # ------------------------------------------------------------------ stepping
+    def _check_error(self) -> None:
+        err = int(self.cnt[L.C_ERR])
+        if err == L.ERR_PAIR_CAPACITY:
+            raise RuntimeError("pair list capacity exceeded (particles piled far too densely)")
+        if err == L.ERR_NONFINITE:
+            raise RuntimeError(
+                f"non-finite particle state at t = {self.time_s:.6g} s: the DEM blew up "
+                "(time step too large for the loads?)"
+            )
+        if err == L.ERR_CELL_CROWDED:
+            raise RuntimeError("too many particles in one cell neighbourhood")
+
+    def advance(
+        self,
+        duration_s: float,
+        poses: np.ndarray | None = None,
+        velocities: np.ndarray | None = None,
+    ) -> Loads:
+        """Advance the soil by ``duration_s`` with the tools moving rigidly.
+
+        Runs ``n = ceil(duration_s / dt_s)`` substeps of ``duration_s / n`` (never above
+        ``dt_s``) in one numba call, so the simulated time advances by exactly
+        ``duration_s``.
+
+        Args:
+            duration_s: interval (s), > 0.
+            poses: (n_tools, 3) pose at the start of the interval: x (m), y (m), theta (rad).
+            velocities: (n_tools, 3) constant velocities over the interval: vx, vy (m/s),
+                omega (rad/s).
+
+        Returns:
+            :class:`soil.Loads`, time averages over the interval scaled to the real widths.
+        """
+        nt = len(self.tools)
+        if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s)):
+            raise ValueError(f"duration_s={duration_s!r} must be a finite number > 0")
+        if duration_s <= 0:
+            raise ValueError(f"duration_s={duration_s!r} must be > 0")
+        q = np.zeros((nt, 6))
+        for name, arr, col in (("poses", poses, 0), ("velocities", velocities, 3)):
+            if nt == 0:
+                break
+            if arr is None:
+                raise ValueError(f"{name}=None: an array of shape ({nt}, 3) is required")
+            a = np.asarray(arr, dtype=np.float64)
+            if a.shape != (nt, 3):
+                raise ValueError(f"{name} has shape {a.shape}, must be ({nt}, 3)")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{name}={a.tolist()} must be finite (no NaN or inf)")
+            q[:, col : col + 3] = a
+        nsub = max(1, math.ceil(duration_s / self.dt_s - 1e-9))
+        dt = duration_s / nsub
+        self.tool_q[:] = q
+        self.seg_load[:] = 0.0
+        err = advance_kernel(
+            nsub, dt, self.P, self.Q, self.pair_ij, self.pair_h, self.new_ij, self.new_h,
+            self.bond_ij, self.bond_p, self.bond_f, self.bond_st, self.seg, self.seg_i,
+            self.tool_q, self.segw, self.th_t, self.th_r, self.wall_h, self.seg_load,
+            self.act_p, self.act_pair, self.act_bond, self.cell_start, self.cell_list,
+            self.cell_idx, self.dmin, self.prm, self.cnt,
+        )
+        self.time_s += duration_s
+        if err:
+            self._check_error()
+        return self._loads(q, duration_s, nsub)
+
+    def _loads(self, q: np.ndarray, duration_s: float, nsub: int) -> Loads:
+        nt = len(self.tools)
+        nmax = max((len(o) for o in self._owners), default=0)
+        force = np.zeros((nt, nmax, 2))
+        moment = np.zeros((nt, nmax))
+        tot_f = np.zeros((nt, 2))
+        tot_m = np.zeros(nt)
+        avg = self.seg_load / nsub * self.seg_scale[:, None]
+        for t, idx in enumerate(self._owners):
+            k = len(idx)
+            force[t, :k] = avg[idx, :2]
+            moment[t, :k] = avg[idx, 2]
+            th = q[t, 2] + q[t, 5] * duration_s
+            c, s = math.cos(th), math.sin(th)
+            ml = self._mid_local[idx]
+            rx = c * ml[:, 0] - s * ml[:, 1]
+            ry = s * ml[:, 0] + c * ml[:, 1]
+            tot_f[t] = avg[idx, :2].sum(axis=0)
+            tot_m[t] = (avg[idx, 2] + rx * avg[idx, 1] - ry * avg[idx, 0]).sum()
+        return Loads(force, moment, tot_f, tot_m, float(duration_s), int(nsub))
+
+    # ------------------------------------------------------------------ state
+    _STATE = ("P", "Q", "pair_ij", "pair_h", "bond_f", "bond_st", "th_t", "th_r", "wall_h",
+              "act_p", "act_pair", "act_bond", "cnt", "cell_start", "cell_list", "cell_idx")
+
+    def copy_state(self) -> dict:
+        """A deep copy of the dynamic state (restore with :meth:`restore_state`)."""
+        st = {k: getattr(self, k).copy() for k in self._STATE}
+        st["time_s"] = self.time_s
+        return st
+
+    def restore_state(self, state: dict) -> None:
+        """Restore a state from :meth:`copy_state` (arrays copied in place)."""
+        for k in self._STATE:
+            getattr(self, k)[...] = state[k]
+        self.time_s = float(state["time_s"])
+
+    def reset(self) -> None:
+        """Back to the state at construction (the bed template): a copy, no settling."""
+        self.restore_state(self._initial)
+
+    # ------------------------------------------------------------------ read-outs
+    @property
+    def n_particles(self) -> int:
+        """Number of particles."""
+        return self.n
+
+    @property
+    def positions_m(self) -> np.ndarray:
+        """(N, 2) particle centres (m), a copy."""
+        return self.P[:, [L.X, L.Y]].copy()
+
+    @property
+    def velocities_m_s(self) -> np.ndarray:
+        """(N, 2) particle velocities (m/s), a copy."""
+        return self.P[:, [L.VX, L.VY]].copy()
+
+    @property
+    def omega_rad_s(self) -> np.ndarray:
+        """(N,) particle spins (rad/s), a copy."""
+        return self.P[:, L.W].copy()
+
+    @property
+    def radii_m(self) -> np.ndarray:
+        """(N,) particle radii (m), a copy."""
+        return self.P[:, L.R].copy()
+
+    @property
+    def masses_kg(self) -> np.ndarray:
+        """(N,) particle masses (kg), a copy."""
+        return self.P[:, L.M].copy()
+
+    @property
+    def awake(self) -> np.ndarray:
+        """(N,) bool, particles currently integrated."""
+        return self.Q[:, L.AWAKE] != 0
+
+    @property
+    def n_awake(self) -> int:
+        """Number of awake particles."""
+        return int(np.count_nonzero(self.Q[:, L.AWAKE]))
+
+    @property
+    def bond_damage(self) -> np.ndarray:
+        """(N,) fraction of each particle's initial bonds that are broken (0 if it had none)."""
+        n0 = self.Q[:, L.NB0]
+        return np.where(n0 > 0, self.Q[:, L.NBB] / np.maximum(n0, 1), 0.0)
+
+    @property
+    def n_bonds(self) -> int:
+        """Number of bonds formed in the bed."""
+        return int(self.bond_ij.shape[0])
+
+    @property
+    def n_bonds_intact(self) -> int:
+        """Number of bonds still intact."""
+        return int(np.count_nonzero(self.bond_st == L.BOND_INTACT))
+
+    @property
+    def bonds_broken_tension(self) -> int:
+        """Bonds broken in tension since construction (or the restored state)."""
+        return int(self.cnt[L.C_BREAK_T])
+
+    @property
+    def bonds_broken_shear(self) -> int:
+        """Bonds broken in shear since construction (or the restored state)."""
+        return int(self.cnt[L.C_BREAK_S])
+
+    @property
+    def bond_status(self) -> np.ndarray:
+        """(n_bonds,) 0 intact, 1 broken in tension, 2 broken in shear (copy)."""
+        return self.bond_st.copy()
+
+    @property
+    def bond_forces(self) -> np.ndarray:
+        """(n_bonds, 3) elastic bond normal force (N, + tension), shear force (N), bending
+        moment (N m), slab units, as at the last substep (copy)."""
+        return self.bond_f.copy()
+
+    @property
+    def n_rebuilds(self) -> int:
+        """Neighbour-list rebuilds so far."""
+        return int(self.cnt[L.C_NREBUILD])
+
+    def kinetic_energy_J(self) -> float:
+        """Translational plus rotational kinetic energy of the slab (J)."""
+        P = self.P
+        v2 = P[:, L.VX] ** 2 + P[:, L.VY] ** 2
+        return float(0.5 * (P[:, L.M] * v2).sum() + 0.5 * (P[:, L.W] ** 2 / P[:, L.II]).sum())
+
+    def surface_height_m(self, x_m: float | np.ndarray) -> float | np.ndarray:
+        """Height of the soil surface (m, y = 0 is the undisturbed surface) at x (m).
+
+        The highest particle top over x: max over particles with |x - x_i| < r_i of
+        ``y_i + sqrt(r_i^2 - (x - x_i)^2)``; the floor height where no particle covers x.
+        """
+        xs = np.atleast_1d(np.asarray(x_m, dtype=np.float64))
+        if not np.all(np.isfinite(xs)):
+            raise ValueError(f"x_m={x_m!r} must be finite")
+        P = self.P
+        order = np.argsort(P[:, L.X])
+        px, py, pr = P[order, L.X], P[order, L.Y], P[order, L.R]
+        rmax = float(pr.max()) if len(pr) else 0.0
+        out = np.full(xs.shape, self.prm[L.P_FLOOR])
+        lo = np.searchsorted(px, xs - rmax)
+        hi = np.searchsorted(px, xs + rmax)
+        for k, x in enumerate(xs):
+            sl = slice(lo[k], hi[k])
+            dx = x - px[sl]
+            h2 = pr[sl] ** 2 - dx**2
+            ok = h2 > 0
+            if np.any(ok):
+                out[k] = max(out[k], float(np.max(py[sl][ok] + np.sqrt(h2[ok]))))
+        return float(out[0]) if np.ndim(x_m) == 0 else out

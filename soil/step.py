@@ -1,0 +1,715 @@
+"""The substep kernel: forces, bonds, tools, walls, sleeping and integration.
+
+One call of :func:`advance_kernel` runs a whole batch of substeps inside numba. The
+integrator is velocity Verlet (LIGGGHTS style): half kick, drift, forces from the new
+positions and the half-step velocities, half kick. Array layouts are in
+:mod:`soil.layout`; laws and sign conventions in :mod:`soil.laws`.
+
+Sleeping (when ``prm[P_SLEEP]`` is 1), checked every ``P_SLEEP_EVERY`` substeps:
+
+* an awake particle whose speed and spin speed ``|omega| r`` stay below ``P_V_SLEEP`` for
+  ``P_Q_SLEEP`` consecutive checks and whose surface is farther than ``P_D_SLEEP`` from
+  every tool surface falls asleep: its velocity is set to zero and it is no longer
+  integrated; contacts and bonds between two sleepers are skipped (they do not move, so
+  nothing changes in them);
+* a sleeper wakes when a tool surface comes within ``P_D_WAKE``, when a contact or bond
+  partner is awake and moves faster than ``P_V_WAKE``, or at once when a tool touches it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import njit_serial
+from .grid import bin_particles, build_pairs
+from .laws import hertz_mindlin
+from .layout import (
+    AWAKE,
+    B_AREA,
+    B_CB,
+    B_CN,
+    B_CS,
+    B_D0,
+    B_INER,
+    B_KB,
+    B_KN,
+    B_KS,
+    B_RB,
+    B_SIG,
+    B_TAU,
+    B_TH0,
+    BF_M,
+    BF_N,
+    BF_S,
+    BOND_INTACT,
+    BOND_SHEAR,
+    BOND_TENSION,
+    C_BREAK_S,
+    C_BREAK_T,
+    C_ERR,
+    C_LATE_WAKE,
+    C_NACT_BOND,
+    C_NACT_P,
+    C_NACT_PAIR,
+    C_NPAIR,
+    C_NREBUILD,
+    C_NSLEEP,
+    C_NWAKE,
+    C_REFRESH,
+    C_STEP,
+    ERR_CELL_CROWDED,
+    ERR_NONFINITE,
+    ERR_PAIR_CAPACITY,
+    FX,
+    FY,
+    II,
+    IM,
+    NBB,
+    P_AL_SS,
+    P_AL_ST,
+    P_BIN_L,
+    P_D_SLEEP,
+    P_D_WAKE,
+    P_E_SS,
+    P_E_ST,
+    P_ETA_R,
+    P_FLOOR,
+    P_G_SS,
+    P_G_ST,
+    P_GCS,
+    P_GNX,
+    P_GNY,
+    P_GX,
+    P_GX0,
+    P_GY,
+    P_GY0,
+    P_LDAMP,
+    P_MU_SS,
+    P_MU_ST,
+    P_MUR_SS,
+    P_MUR_ST,
+    P_Q_SLEEP,
+    P_RMAX,
+    P_SKIN,
+    P_SLEEP,
+    P_SLEEP_EVERY,
+    P_V_SLEEP,
+    P_V_WAKE,
+    P_WALL_F,
+    P_WALL_L,
+    P_WALL_R,
+    QUIET,
+    S_AX,
+    S_AY,
+    S_BX,
+    S_BY,
+    S_HALF,
+    S_PRED,
+    S_TOOL,
+    SW_AX,
+    SW_AY,
+    SW_BX,
+    SW_BY,
+    SW_OX,
+    SW_OY,
+    SW_VX,
+    SW_VY,
+    SW_W,
+    TH,
+    TQ,
+    VPX,
+    VPY,
+    VX,
+    VY,
+    WP,
+    XR,
+    YR,
+    M,
+    R,
+    W,
+    X,
+    Y,
+)
+
+
+# --------------------------------------------------------------------------- activity
+@njit_serial
+def refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt):
+    """Lists of awake particles, pairs and intact bonds with at least one awake member."""
+    k = 0
+    for i in range(n):
+        if Q[i, AWAKE] != 0:
+            act_p[k] = i
+            k += 1
+    cnt[C_NACT_P] = k
+    k = 0
+    for p in range(cnt[C_NPAIR]):
+        if Q[pair_ij[p, 0], AWAKE] != 0 or Q[pair_ij[p, 1], AWAKE] != 0:
+            act_pair[k] = p
+            k += 1
+    cnt[C_NACT_PAIR] = k
+    k = 0
+    for b in range(bond_ij.shape[0]):
+        if bond_st[b] == BOND_INTACT and (
+            Q[bond_ij[b, 0], AWAKE] != 0 or Q[bond_ij[b, 1], AWAKE] != 0
+        ):
+            act_bond[k] = b
+            k += 1
+    cnt[C_NACT_BOND] = k
+    cnt[C_REFRESH] = 0
+
+
+@njit_serial
+def rebuild(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h, cnt):
+    """Re-bin particles and rebuild the pair list, carrying the contact histories over."""
+    bin_particles(P, n, prm, cell_start, cell_list, cell_idx)
+    k = build_pairs(
+        P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, cnt[C_NPAIR], new_ij, new_h
+    )
+    if k == -1:
+        cnt[C_ERR] = ERR_PAIR_CAPACITY
+        return
+    if k == -2:
+        cnt[C_ERR] = ERR_CELL_CROWDED
+        return
+    for p in range(k):
+        pair_ij[p, 0] = new_ij[p, 0]
+        pair_ij[p, 1] = new_ij[p, 1]
+        pair_h[p, 0] = new_h[p, 0]
+        pair_h[p, 1] = new_h[p, 1]
+    cnt[C_NPAIR] = k
+    cnt[C_NREBUILD] += 1
+    cnt[C_REFRESH] = 1
+
+
+# --------------------------------------------------------------------------- phases
+@njit_serial
+def kick_drift(P, act_p, nact, dt, half_skin2):
+    """v += dt/2 F/m, x += v dt; returns True when the pair list must be rebuilt."""
+    need = False
+    for k in range(nact):
+        i = act_p[k]
+        P[i, VX] += 0.5 * dt * P[i, FX] * P[i, IM]
+        P[i, VY] += 0.5 * dt * P[i, FY] * P[i, IM]
+        P[i, W] += 0.5 * dt * P[i, TQ] * P[i, II]
+        P[i, X] += dt * P[i, VX]
+        P[i, Y] += dt * P[i, VY]
+        P[i, TH] += dt * P[i, W]
+        P[i, VPX] = P[i, VX] + 0.5 * dt * P[i, FX] * P[i, IM]
+        P[i, VPY] = P[i, VY] + 0.5 * dt * P[i, FY] * P[i, IM]
+        P[i, WP] = P[i, W] + 0.5 * dt * P[i, TQ] * P[i, II]
+        dx = P[i, X] - P[i, XR]
+        dy = P[i, Y] - P[i, YR]
+        if dx * dx + dy * dy > half_skin2:
+            need = True
+    return need
+
+
+@njit_serial
+def zero_forces(P, act_p, nact, gx, gy):
+    """Forces of the awake particles set to gravity, torques to zero."""
+    for k in range(nact):
+        i = act_p[k]
+        m = P[i, M]
+        P[i, FX] = m * gx
+        P[i, FY] = m * gy
+        P[i, TQ] = 0.0
+
+
+@njit_serial
+def pair_forces(P, Q, pair_ij, pair_h, act_pair, nact, prm, dt):
+    """Hertz-Mindlin soil-soil contacts over the active pairs (scattered, serial)."""
+    e_s = prm[P_E_SS]
+    g_s = prm[P_G_SS]
+    mu = prm[P_MU_SS]
+    mur = prm[P_MUR_SS]
+    al = prm[P_AL_SS]
+    eta = prm[P_ETA_R]
+    for k in range(nact):
+        p = act_pair[k]
+        i = pair_ij[p, 0]
+        j = pair_ij[p, 1]
+        dx = P[j, X] - P[i, X]
+        dy = P[j, Y] - P[i, Y]
+        ri = P[i, R]
+        rj = P[j, R]
+        rs = ri + rj
+        d2 = dx * dx + dy * dy
+        if d2 >= rs * rs:
+            pair_h[p, 0] = 0.0
+            pair_h[p, 1] = 0.0
+            continue
+        d = math.sqrt(d2)
+        nx = dx / d
+        ny = dy / d
+        tx = -ny
+        ty = nx
+        ai = d * ri / rs
+        aj = d - ai
+        dvx = P[j, VX] - P[i, VX]
+        dvy = P[j, VY] - P[i, VY]
+        wi = P[i, W]
+        wj = P[j, W]
+        vn = dvx * nx + dvy * ny
+        vt = dvx * tx + dvy * ty - wi * ai - wj * aj
+        pvx = P[j, VPX] - P[i, VPX]
+        pvy = P[j, VPY] - P[i, VPY]
+        pwi = P[i, WP]
+        pwj = P[j, WP]
+        pvn = pvx * nx + pvy * ny
+        pvt = pvx * tx + pvy * ty - pwi * ai - pwj * aj
+        mi = P[i, M]
+        mj = P[j, M]
+        mstar = mi * mj / (mi + mj)
+        rstar = ri * rj / rs
+        iri = 0.4 * mi * ri * ri + mi * ri * ri
+        irj = 0.4 * mj * rj * rj + mj * rj * rj
+        iroll = iri * irj / (iri + irj)
+        fn, ft, mr, ht, hr = hertz_mindlin(
+            rs - d, vn, vt, wi - wj, pvn, pvt, pwi - pwj, dt, pair_h[p, 0], pair_h[p, 1],
+            e_s, g_s, rstar, mstar, iroll, mu, mur, al, eta,
+        )
+        pair_h[p, 0] = ht
+        pair_h[p, 1] = hr
+        fx = -fn * nx + ft * tx
+        fy = -fn * ny + ft * ty
+        P[i, FX] += fx
+        P[i, FY] += fy
+        P[j, FX] -= fx
+        P[j, FY] -= fy
+        P[i, TQ] += ai * ft + mr
+        P[j, TQ] += aj * ft - mr
+
+
+@njit_serial
+def bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, nact, dt, cnt):
+    """Parallel bonds over the active intact bonds; breaks are final and counted by mode."""
+    for k in range(nact):
+        b = act_bond[k]
+        if bond_st[b] != BOND_INTACT:
+            continue
+        i = bond_ij[b, 0]
+        j = bond_ij[b, 1]
+        dx = P[j, X] - P[i, X]
+        dy = P[j, Y] - P[i, Y]
+        d = math.sqrt(dx * dx + dy * dy)
+        nx = dx / d
+        ny = dy / d
+        tx = -ny
+        ty = nx
+        ri = P[i, R]
+        rj = P[j, R]
+        ai = d * ri / (ri + rj)
+        aj = d - ai
+        dvx = P[j, VX] - P[i, VX]
+        dvy = P[j, VY] - P[i, VY]
+        wi = P[i, W]
+        wj = P[j, W]
+        vt = dvx * tx + dvy * ty - wi * ai - wj * aj
+        pvx = P[j, VPX] - P[i, VPX]
+        pvy = P[j, VPY] - P[i, VPY]
+        pwi = P[i, WP]
+        pwj = P[j, WP]
+        pvn = pvx * nx + pvy * ny
+        pvt = pvx * tx + pvy * ty - pwi * ai - pwj * aj
+        fn_el = bond_p[b, B_KN] * (d - bond_p[b, B_D0])
+        fs_el = bond_f[b, BF_S] + bond_p[b, B_KS] * vt * dt
+        m_el = bond_p[b, B_KB] * ((P[j, TH] - P[i, TH]) - bond_p[b, B_TH0])
+        area = bond_p[b, B_AREA]
+        sigma = fn_el / area + abs(m_el) * bond_p[b, B_RB] / bond_p[b, B_INER]
+        tau = abs(fs_el) / area
+        if sigma >= bond_p[b, B_SIG] or tau >= bond_p[b, B_TAU]:
+            if sigma >= bond_p[b, B_SIG]:
+                bond_st[b] = BOND_TENSION
+                cnt[C_BREAK_T] += 1
+            else:
+                bond_st[b] = BOND_SHEAR
+                cnt[C_BREAK_S] += 1
+            Q[i, NBB] += 1
+            Q[j, NBB] += 1
+            bond_f[b, BF_N] = fn_el
+            bond_f[b, BF_S] = fs_el
+            bond_f[b, BF_M] = m_el
+            continue
+        bond_f[b, BF_N] = fn_el
+        bond_f[b, BF_S] = fs_el
+        bond_f[b, BF_M] = m_el
+        fn = fn_el + bond_p[b, B_CN] * pvn
+        ft = fs_el + bond_p[b, B_CS] * pvt
+        mb = m_el + bond_p[b, B_CB] * (pwj - pwi)
+        fx = fn * nx + ft * tx
+        fy = fn * ny + ft * ty
+        P[i, FX] += fx
+        P[i, FY] += fy
+        P[j, FX] -= fx
+        P[j, FY] -= fy
+        P[i, TQ] += ai * ft + mb
+        P[j, TQ] += aj * ft - mb
+
+
+@njit_serial
+def place_tools(seg, seg_i, tool_q, tau, segw):
+    """World positions and rigid-body velocities of the segments at time tau into the step."""
+    for s in range(seg.shape[0]):
+        t = seg_i[s, S_TOOL]
+        ox = tool_q[t, 0] + tool_q[t, 3] * tau
+        oy = tool_q[t, 1] + tool_q[t, 4] * tau
+        th = tool_q[t, 2] + tool_q[t, 5] * tau
+        c = math.cos(th)
+        sn = math.sin(th)
+        segw[s, SW_AX] = ox + c * seg[s, S_AX] - sn * seg[s, S_AY]
+        segw[s, SW_AY] = oy + sn * seg[s, S_AX] + c * seg[s, S_AY]
+        segw[s, SW_BX] = ox + c * seg[s, S_BX] - sn * seg[s, S_BY]
+        segw[s, SW_BY] = oy + sn * seg[s, S_BX] + c * seg[s, S_BY]
+        segw[s, SW_OX] = ox
+        segw[s, SW_OY] = oy
+        segw[s, SW_VX] = tool_q[t, 3]
+        segw[s, SW_VY] = tool_q[t, 4]
+        segw[s, SW_W] = tool_q[t, 5]
+
+
+@njit_serial
+def _closest_on_segment(px, py, ax, ay, bx, by):
+    ex = bx - ax
+    ey = by - ay
+    l2 = ex * ex + ey * ey
+    u = 0.0
+    if l2 > 0.0:
+        u = ((px - ax) * ex + (py - ay) * ey) / l2
+        u = min(max(u, 0.0), 1.0)
+    return ax + u * ex, ay + u * ey, u
+
+
+@njit_serial
+def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, cell_list, dt, cnt):
+    """Soil-steel contacts between particles and tool segments (thick polylines).
+
+    Candidates come from the cells overlapping the segment's box grown by
+    r_max + half thickness + skin. A convex vertex is handled by the segment that ends
+    there only, so a particle on a corner is not pushed twice. ``seg_load[s]`` accumulates
+    the force of the particles on the segment (N, slab) and its moment about the segment
+    midpoint (N m).
+    """
+    e_s = prm[P_E_ST]
+    g_s = prm[P_G_ST]
+    mu = prm[P_MU_ST]
+    mur = prm[P_MUR_ST]
+    al = prm[P_AL_ST]
+    eta = prm[P_ETA_R]
+    nx_c = int(prm[P_GNX])
+    ny_c = int(prm[P_GNY])
+    cs = prm[P_GCS]
+    x0 = prm[P_GX0]
+    y0 = prm[P_GY0]
+    grow = prm[P_RMAX] + prm[P_SKIN]
+    for s in range(seg.shape[0]):
+        ax = segw[s, SW_AX]
+        ay = segw[s, SW_AY]
+        bx = segw[s, SW_BX]
+        by = segw[s, SW_BY]
+        half = seg[s, S_HALF]
+        pred = seg_i[s, S_PRED]
+        mx = 0.5 * (ax + bx)
+        my = 0.5 * (ay + by)
+        g = grow + half
+        cx0 = min(max(int(np.floor((min(ax, bx) - g - x0) / cs)), 0), nx_c - 1)
+        cx1 = min(max(int(np.floor((max(ax, bx) + g - x0) / cs)), 0), nx_c - 1)
+        cy0 = min(max(int(np.floor((min(ay, by) - g - y0) / cs)), 0), ny_c - 1)
+        cy1 = min(max(int(np.floor((max(ay, by) + g - y0) / cs)), 0), ny_c - 1)
+        for icx in range(cx0, cx1 + 1):
+            for icy in range(cy0, cy1 + 1):
+                cc = icx * ny_c + icy
+                for q in range(cell_start[cc], cell_start[cc + 1]):
+                    i = cell_list[q]
+                    px = P[i, X]
+                    py = P[i, Y]
+                    ri = P[i, R]
+                    qx, qy, u = _closest_on_segment(px, py, ax, ay, bx, by)
+                    ddx = qx - px
+                    ddy = qy - py
+                    d0 = math.sqrt(ddx * ddx + ddy * ddy)
+                    delta = ri + half - d0
+                    if delta <= 0.0 or d0 <= 0.0 or (u <= 0.0 and pred != 0):
+                        th_t[s, i] = 0.0
+                        th_r[s, i] = 0.0
+                        continue
+                    if Q[i, AWAKE] == 0:
+                        Q[i, AWAKE] = 1
+                        Q[i, QUIET] = 0
+                        P[i, FX] = 0.0
+                        P[i, FY] = 0.0
+                        P[i, TQ] = 0.0
+                        cnt[C_REFRESH] = 1
+                        cnt[C_LATE_WAKE] += 1
+                    nx = ddx / d0
+                    ny = ddy / d0
+                    tx = -ny
+                    ty = nx
+                    ai = d0 - half
+                    cxp = px + ai * nx
+                    cyp = py + ai * ny
+                    w_t = segw[s, SW_W]
+                    vcx = segw[s, SW_VX] - w_t * (cyp - segw[s, SW_OY])
+                    vcy = segw[s, SW_VY] + w_t * (cxp - segw[s, SW_OX])
+                    dvx = vcx - P[i, VX]
+                    dvy = vcy - P[i, VY]
+                    wi = P[i, W]
+                    vn = dvx * nx + dvy * ny
+                    vt = dvx * tx + dvy * ty - wi * ai
+                    pvx = vcx - P[i, VPX]
+                    pvy = vcy - P[i, VPY]
+                    pwi = P[i, WP]
+                    pvn = pvx * nx + pvy * ny
+                    pvt = pvx * tx + pvy * ty - pwi * ai
+                    mi = P[i, M]
+                    iroll = 1.4 * mi * ri * ri
+                    fn, ft, mr, ht, hr = hertz_mindlin(
+                        delta, vn, vt, wi - w_t, pvn, pvt, pwi - w_t, dt, th_t[s, i], th_r[s, i],
+                        e_s, g_s, ri, mi, iroll, mu, mur, al, eta,
+                    )
+                    th_t[s, i] = ht
+                    th_r[s, i] = hr
+                    fx = -fn * nx + ft * tx
+                    fy = -fn * ny + ft * ty
+                    P[i, FX] += fx
+                    P[i, FY] += fy
+                    P[i, TQ] += ai * ft + mr
+                    seg_load[s, 0] -= fx
+                    seg_load[s, 1] -= fy
+                    seg_load[s, 2] += -((cxp - mx) * fy - (cyp - my) * fx) - mr
+
+
+@njit_serial
+def _wall(P, wall_h, i, slot, delta, nx, ny, ai, e_s, g_s, mu, mur, al, eta, dt):
+    tx = -ny
+    ty = nx
+    wi = P[i, W]
+    vn = -(P[i, VX] * nx + P[i, VY] * ny)
+    vt = -(P[i, VX] * tx + P[i, VY] * ty) - wi * ai
+    pwi = P[i, WP]
+    pvn = -(P[i, VPX] * nx + P[i, VPY] * ny)
+    pvt = -(P[i, VPX] * tx + P[i, VPY] * ty) - pwi * ai
+    mi = P[i, M]
+    ri = P[i, R]
+    fn, ft, mr, ht, hr = hertz_mindlin(
+        delta, vn, vt, wi, pvn, pvt, pwi, dt, wall_h[i, 2 * slot], wall_h[i, 2 * slot + 1],
+        e_s, g_s, ri, mi, 1.4 * mi * ri * ri, mu, mur, al, eta,
+    )
+    wall_h[i, 2 * slot] = ht
+    wall_h[i, 2 * slot + 1] = hr
+    P[i, FX] += -fn * nx + ft * tx
+    P[i, FY] += -fn * ny + ft * ty
+    P[i, TQ] += ai * ft + mr
+
+
+@njit_serial
+def wall_forces(P, wall_h, act_p, nact, prm, dt):
+    """Bin floor (y = P_FLOOR) and end walls (x = 0, x = P_BIN_L), soil-steel laws."""
+    e_s = prm[P_E_ST]
+    g_s = prm[P_G_ST]
+    mu = prm[P_MU_ST]
+    mur = prm[P_MUR_ST]
+    al = prm[P_AL_ST]
+    eta = prm[P_ETA_R]
+    floor = prm[P_FLOOR]
+    length = prm[P_BIN_L]
+    use_f = prm[P_WALL_F] != 0.0
+    use_l = prm[P_WALL_L] != 0.0
+    use_r = prm[P_WALL_R] != 0.0
+    for k in range(nact):
+        i = act_p[k]
+        r = P[i, R]
+        if use_f:
+            gap = P[i, Y] - floor
+            if gap < r:
+                _wall(P, wall_h, i, 0, r - gap, 0.0, -1.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+            else:
+                wall_h[i, 0] = 0.0
+                wall_h[i, 1] = 0.0
+        if use_l:
+            gap = P[i, X]
+            if gap < r:
+                _wall(P, wall_h, i, 1, r - gap, -1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+            else:
+                wall_h[i, 2] = 0.0
+                wall_h[i, 3] = 0.0
+        if use_r:
+            gap = length - P[i, X]
+            if gap < r:
+                _wall(P, wall_h, i, 2, r - gap, 1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+            else:
+                wall_h[i, 4] = 0.0
+                wall_h[i, 5] = 0.0
+
+
+@njit_serial
+def kick(P, act_p, nact, dt, local_damping):
+    """Second half kick v += dt/2 F/m, with optional Cundall local damping.
+
+    Returns False when a non-finite position or velocity appears (blow-up).
+    """
+    ok = True
+    for k in range(nact):
+        i = act_p[k]
+        fx = P[i, FX]
+        fy = P[i, FY]
+        tq = P[i, TQ]
+        if local_damping > 0.0:
+            fx -= local_damping * abs(fx) * np.sign(P[i, VX])
+            fy -= local_damping * abs(fy) * np.sign(P[i, VY])
+            tq -= local_damping * abs(tq) * np.sign(P[i, W])
+        P[i, VX] += 0.5 * dt * fx * P[i, IM]
+        P[i, VY] += 0.5 * dt * fy * P[i, IM]
+        P[i, W] += 0.5 * dt * tq * P[i, II]
+        if not (np.isfinite(P[i, X]) and np.isfinite(P[i, Y]) and np.isfinite(P[i, VX])):
+            ok = False
+    return ok
+
+
+@njit_serial
+def sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, segw,
+                 prm, cell_start, cell_list, dmin, cnt):
+    """Put quiet particles far from the tools to sleep; wake the ones the motion reaches."""
+    v_s2 = prm[P_V_SLEEP] ** 2
+    v_w2 = prm[P_V_WAKE] ** 2
+    d_sleep = prm[P_D_SLEEP]
+    d_wake = prm[P_D_WAKE]
+    q_sleep = int(prm[P_Q_SLEEP])
+    nx_c = int(prm[P_GNX])
+    ny_c = int(prm[P_GNY])
+    cs = prm[P_GCS]
+    x0 = prm[P_GX0]
+    y0 = prm[P_GY0]
+    for i in range(n):
+        dmin[i] = np.inf
+    g = d_sleep + prm[P_RMAX] + prm[P_SKIN]
+    for s in range(seg.shape[0]):
+        ax = segw[s, SW_AX]
+        ay = segw[s, SW_AY]
+        bx = segw[s, SW_BX]
+        by = segw[s, SW_BY]
+        half = seg[s, S_HALF]
+        cx0 = min(max(int(np.floor((min(ax, bx) - g - x0) / cs)), 0), nx_c - 1)
+        cx1 = min(max(int(np.floor((max(ax, bx) + g - x0) / cs)), 0), nx_c - 1)
+        cy0 = min(max(int(np.floor((min(ay, by) - g - y0) / cs)), 0), ny_c - 1)
+        cy1 = min(max(int(np.floor((max(ay, by) + g - y0) / cs)), 0), ny_c - 1)
+        for icx in range(cx0, cx1 + 1):
+            for icy in range(cy0, cy1 + 1):
+                cc = icx * ny_c + icy
+                for q in range(cell_start[cc], cell_start[cc + 1]):
+                    i = cell_list[q]
+                    qx, qy, u = _closest_on_segment(P[i, X], P[i, Y], ax, ay, bx, by)
+                    d = math.sqrt((qx - P[i, X]) ** 2 + (qy - P[i, Y]) ** 2) - P[i, R] - half
+                    if d < dmin[i]:
+                        dmin[i] = d
+    changed = False
+    # wake by fast partners (pairs and bonds with at least one awake member)
+    for k in range(cnt[C_NACT_PAIR]):
+        p = act_pair[k]
+        i = pair_ij[p, 0]
+        j = pair_ij[p, 1]
+        ai = Q[i, AWAKE]
+        aj = Q[j, AWAKE]
+        if ai != aj:
+            a = i if ai != 0 else j
+            z = j if ai != 0 else i
+            if P[a, VX] ** 2 + P[a, VY] ** 2 > v_w2:
+                dx = P[j, X] - P[i, X]
+                dy = P[j, Y] - P[i, Y]
+                rr = P[i, R] + P[j, R]
+                if dx * dx + dy * dy < rr * rr:
+                    Q[z, AWAKE] = 2  # mark: woken this check
+    for k in range(cnt[C_NACT_BOND]):
+        b = act_bond[k]
+        if bond_st[b] != BOND_INTACT:
+            continue
+        i = bond_ij[b, 0]
+        j = bond_ij[b, 1]
+        ai = Q[i, AWAKE]
+        aj = Q[j, AWAKE]
+        if (ai == 0) != (aj == 0):
+            a = i if ai != 0 else j
+            z = j if ai != 0 else i
+            if Q[a, AWAKE] == 1 and P[a, VX] ** 2 + P[a, VY] ** 2 > v_w2:
+                Q[z, AWAKE] = 2
+    for i in range(n):
+        st = Q[i, AWAKE]
+        if st == 0:
+            if dmin[i] < d_wake:
+                st = 2
+        if st == 2:
+            Q[i, AWAKE] = 1
+            Q[i, QUIET] = 0
+            P[i, FX] = 0.0
+            P[i, FY] = 0.0
+            P[i, TQ] = 0.0
+            cnt[C_NWAKE] += 1
+            changed = True
+        elif st == 1:
+            w_r = P[i, W] * P[i, R]
+            if P[i, VX] ** 2 + P[i, VY] ** 2 < v_s2 and w_r * w_r < v_s2:
+                Q[i, QUIET] += 1
+            else:
+                Q[i, QUIET] = 0
+            if Q[i, QUIET] >= q_sleep and dmin[i] > d_sleep:
+                Q[i, AWAKE] = 0
+                P[i, VX] = 0.0
+                P[i, VY] = 0.0
+                P[i, W] = 0.0
+                cnt[C_NSLEEP] += 1
+                changed = True
+    if changed:
+        cnt[C_REFRESH] = 1
+
+
+# --------------------------------------------------------------------------- driver
+@njit_serial
+def advance_kernel(
+    nsub, dt, P, Q, pair_ij, pair_h, new_ij, new_h, bond_ij, bond_p, bond_f, bond_st,
+    seg, seg_i, tool_q, segw, th_t, th_r, wall_h, seg_load, act_p, act_pair, act_bond,
+    cell_start, cell_list, cell_idx, dmin, prm, cnt,
+):
+    """Run ``nsub`` substeps of ``dt`` seconds. Returns 0, or an error code (layout.ERR_*).
+
+    Tools move rigidly from ``tool_q[:, 0:3]`` (x, y, theta at the start of the batch) with
+    constant velocities ``tool_q[:, 3:6]``; ``seg_load`` accumulates per-substep loads.
+    """
+    n = P.shape[0]
+    half_skin2 = (0.5 * prm[P_SKIN]) ** 2
+    gx = prm[P_GX]
+    gy = prm[P_GY]
+    ldamp = prm[P_LDAMP]
+    sleep_on = prm[P_SLEEP] != 0.0
+    every = max(int(prm[P_SLEEP_EVERY]), 1)
+    if cnt[C_NPAIR] < 0:
+        rebuild(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h, cnt)
+        if cnt[C_ERR] != 0:
+            return cnt[C_ERR]
+    if cnt[C_REFRESH] != 0:
+        refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
+    for k in range(nsub):
+        if kick_drift(P, act_p, cnt[C_NACT_P], dt, half_skin2):
+            rebuild(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h, cnt)
+            if cnt[C_ERR] != 0:
+                return cnt[C_ERR]
+        if cnt[C_REFRESH] != 0:
+            refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
+        place_tools(seg, seg_i, tool_q, (k + 1) * dt, segw)
+        zero_forces(P, act_p, cnt[C_NACT_P], gx, gy)
+        pair_forces(P, Q, pair_ij, pair_h, act_pair, cnt[C_NACT_PAIR], prm, dt)
+        bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, cnt[C_NACT_BOND], dt, cnt)
+        tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, cell_list,
+                    dt, cnt)
+        wall_forces(P, wall_h, act_p, cnt[C_NACT_P], prm, dt)
+        if not kick(P, act_p, cnt[C_NACT_P], dt, ldamp):
+            cnt[C_ERR] = ERR_NONFINITE
+            return ERR_NONFINITE
+        cnt[C_STEP] += 1
+        if sleep_on and cnt[C_STEP] % every == 0:
+            sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, segw,
+                         prm, cell_start, cell_list, dmin, cnt)
+        if cnt[C_REFRESH] != 0:
+            refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
+    return 0

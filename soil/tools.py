@@ -1,0 +1,109 @@
+"""Rigid polyline tools (the knife and the rod) and the loads the soil puts on them."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .layout import NSF, NSI, S_AX, S_AY, S_BX, S_BY, S_HALF, S_PRED, S_TOOL
+
+
+@dataclasses.dataclass(frozen=True)
+class Tool:
+    """A rigid polyline tool in its body frame.
+
+    Attributes:
+        points_local_m: (K, 2) vertices in the tool body frame (m), K >= 2; world
+            coordinates are ``pose_xy + R(theta) @ p``. Segment i joins points i and i + 1.
+        width_m: (K - 1,) real width of each segment across the cut (m, > 0); the slab's
+            force on a segment is multiplied by ``width / slab_thickness``.
+        thickness_m: steel thickness of the polyline (m, >= 0): the contact surface lies
+            ``thickness_m / 2`` from the centre line on both sides. Default 4 mm.
+    """
+
+    points_local_m: np.ndarray
+    width_m: np.ndarray
+    thickness_m: float = 0.004
+
+    def __post_init__(self) -> None:
+        pts = np.array(self.points_local_m, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
+            raise ValueError(f"points_local_m has shape {pts.shape}, must be (K >= 2, 2)")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError(f"points_local_m must be finite, got {pts.tolist()}")
+        w = np.array(self.width_m, dtype=np.float64).reshape(-1)
+        if w.shape != (pts.shape[0] - 1,):
+            raise ValueError(f"width_m has shape {w.shape}, must be ({pts.shape[0] - 1},)")
+        if not np.all(np.isfinite(w) & (w > 0)):
+            raise ValueError(f"width_m={w.tolist()} must be finite and > 0")
+        if not (np.isfinite(self.thickness_m) and self.thickness_m >= 0):
+            raise ValueError(f"thickness_m={self.thickness_m!r} must be >= 0")
+        pts.setflags(write=False)
+        w.setflags(write=False)
+        object.__setattr__(self, "points_local_m", pts)
+        object.__setattr__(self, "width_m", w)
+
+    @property
+    def n_segments(self) -> int:
+        """Number of segments (K - 1)."""
+        return self.points_local_m.shape[0] - 1
+
+
+@dataclasses.dataclass
+class Loads:
+    """Loads of the soil on the tools over one :meth:`SoilSim.advance` interval.
+
+    All values are time averages over the interval's substeps, already scaled from the
+    slab to the real width of each segment, in the world frame.
+
+    Attributes:
+        force_N: (n_tools, n_seg_max, 2) force on each segment (N); tools with fewer
+            segments are padded with zeros.
+        moment_Nm: (n_tools, n_seg_max) moment about each segment's midpoint (N m, +z);
+            the midpoint moves with the tool, each substep uses its own.
+        total_force_N: (n_tools, 2) sum over a tool's segments (N).
+        total_moment_Nm: (n_tools,) moment about the tool's body origin at the END pose
+            (N m): sum of the segment moments plus (midpoint_end - origin_end) x force.
+        duration_s: simulated interval (s). n_substeps: substeps run.
+    """
+
+    force_N: np.ndarray
+    moment_Nm: np.ndarray
+    total_force_N: np.ndarray
+    total_moment_Nm: np.ndarray
+    duration_s: float
+    n_substeps: int
+
+
+def pack_tools(tools: list[Tool], slab_m: float):
+    """Flatten tools into kernel arrays.
+
+    Returns ``(seg (S, NSF) float64, seg_i (S, NSI) int64, scale (S,) width/slab,
+    seg_of_tool list of index arrays, mid_local (S, 2))``.
+    """
+    rows, irows, scale, owners, mids = [], [], [], [], []
+    k = 0
+    for t_idx, tool in enumerate(tools):
+        if not isinstance(tool, Tool):
+            raise ValueError(f"tools[{t_idx}]={tool!r} must be a soil.Tool")
+        pts = tool.points_local_m
+        idx = []
+        for s in range(tool.n_segments):
+            row = np.zeros(NSF)
+            row[S_AX], row[S_AY] = pts[s]
+            row[S_BX], row[S_BY] = pts[s + 1]
+            row[S_HALF] = 0.5 * tool.thickness_m
+            rows.append(row)
+            irow = np.zeros(NSI, dtype=np.int64)
+            irow[S_TOOL] = t_idx
+            irow[S_PRED] = 1 if s > 0 else 0
+            irows.append(irow)
+            scale.append(tool.width_m[s] / slab_m)
+            mids.append(0.5 * (pts[s] + pts[s + 1]))
+            idx.append(k)
+            k += 1
+        owners.append(np.array(idx, dtype=np.int64))
+    seg = np.array(rows, dtype=np.float64).reshape(-1, NSF)
+    seg_i = np.array(irows, dtype=np.int64).reshape(-1, NSI)
+    return seg, seg_i, np.array(scale, dtype=np.float64), owners, np.array(mids).reshape(-1, 2)

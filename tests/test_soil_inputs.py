@@ -1,0 +1,116 @@
+"""Bad input raises ValueError naming the argument; the bed template cache is robust."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+import soil
+from soil.bed import Bed, template_path
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("radius_m", 0.0),
+        ("radius_m", -0.008),
+        ("density_kg_m3", 0.0),
+        ("density_kg_m3", -1.0),
+        ("friction_soil", -0.1),
+        ("friction_steel", 2.5),
+        ("rolling_soil", 3.0),
+        ("shear_modulus_Pa", float("nan")),
+        ("restitution_soil", 0.0),
+    ],
+)
+def test_bad_params_raise_naming_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        soil.get_params("sandy_clay_loam", **{field: value})
+
+
+def test_bonding_radius_below_radius():
+    with pytest.raises(ValueError, match="bonding_radius_m"):
+        soil.get_params("paper_table3", bonding_radius_m=0.007)
+
+
+def test_unknown_set():
+    with pytest.raises(ValueError, match="name"):
+        soil.get_params("clay")
+
+
+@pytest.fixture(scope="module")
+def small_bed(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cache")
+    return soil.build_bed(soil.get_params(), length_m=0.3, depth_m=0.08, seed=1, directory=d)
+
+
+def test_dt_above_stable_raises(small_bed):
+    dt = small_bed.params.stable_dt_s()
+    soil.SoilSim(small_bed, dt_s=dt)  # the stable step itself is accepted
+    with pytest.raises(ValueError, match="dt_s"):
+        soil.SoilSim(small_bed, dt_s=1.01 * dt)
+    with pytest.raises(ValueError, match="dt_s"):
+        soil.SoilSim(small_bed, dt_s=-1e-5)
+
+
+def test_nan_pose_raises(small_bed):
+    tool = soil.Tool(points_local_m=[[0, 0], [0, -0.05]], width_m=[0.1])
+    sim = soil.SoilSim(small_bed, tools=[tool])
+    with pytest.raises(ValueError, match="poses"):
+        sim.advance(0.001, np.array([[np.nan, 0.0, 0.0]]), np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="velocities"):
+        sim.advance(0.001, np.zeros((1, 3)), np.array([[0.0, np.inf, 0.0]]))
+    with pytest.raises(ValueError, match="poses"):
+        sim.advance(0.001, np.zeros((2, 3)), np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="duration_s"):
+        sim.advance(0.0, np.zeros((1, 3)), np.zeros((1, 3)))
+
+
+def test_bad_tool_and_bed_inputs(small_bed):
+    with pytest.raises(ValueError, match="width_m"):
+        soil.Tool(points_local_m=[[0, 0], [0, -0.05]], width_m=[0.0])
+    with pytest.raises(ValueError, match="points_local_m"):
+        soil.Tool(points_local_m=[[0, 0]], width_m=[])
+    with pytest.raises(ValueError, match="radii_m"):
+        Bed.from_particles(small_bed.params, np.zeros((1, 2)), np.array([-1.0]), 1.0, 1.0)
+    with pytest.raises(ValueError, match="length_m"):
+        soil.build_bed(soil.get_params(), length_m=-1.0)
+    with pytest.raises(ValueError, match="variation"):
+        soil.SoilSim(small_bed, variation=-0.1)
+    with pytest.raises(ValueError, match="rng"):
+        soil.SoilSim(small_bed, variation=0.2, rng=None)
+
+
+def test_cache_hit_and_corrupted_template_rebuilt(tmp_path):
+    p = soil.get_params()
+    a = soil.build_bed(p, length_m=0.25, depth_m=0.07, seed=2, directory=tmp_path)
+    assert not a.from_cache
+    path = template_path(a.key, tmp_path)
+    assert path.exists() and not list(tmp_path.glob("*.tmp"))  # atomic: no leftovers
+    b = soil.build_bed(p, length_m=0.25, depth_m=0.07, seed=2, directory=tmp_path)
+    assert b.from_cache
+    np.testing.assert_array_equal(a.positions_m, b.positions_m)
+    np.testing.assert_array_equal(a.bond_ij, b.bond_ij)
+    # truncated file: rebuilt, not used
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    c = soil.build_bed(p, length_m=0.25, depth_m=0.07, seed=2, directory=tmp_path)
+    assert not c.from_cache
+    np.testing.assert_array_equal(a.positions_m, c.positions_m)
+    assert soil.build_bed(p, length_m=0.25, depth_m=0.07, seed=2, directory=tmp_path).from_cache
+    # a template whose stored key does not match (e.g. copied over): rebuilt
+    other = soil.build_bed(p, length_m=0.25, depth_m=0.07, seed=3, directory=tmp_path)
+    os.replace(template_path(other.key, tmp_path), path)
+    d = soil.build_bed(p, length_m=0.25, depth_m=0.07, seed=2, directory=tmp_path)
+    assert not d.from_cache
+    np.testing.assert_array_equal(a.positions_m, d.positions_m)
+    # garbage bytes: rebuilt
+    path.write_bytes(b"not a zip file at all")
+    assert not soil.build_bed(p, length_m=0.25, depth_m=0.07, seed=2, directory=tmp_path).from_cache
+
+
+def test_cache_dir_env(monkeypatch, tmp_path):
+    monkeypatch.setenv("SHOVEL_SOIL_CACHE", str(tmp_path / "x"))
+    assert soil.cache_dir() == tmp_path / "x"
