@@ -33,6 +33,7 @@ Conventions (one place for all of them)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -179,3 +180,18 @@ def point_jacobian(fb: FourBar, theta1: float, local_uv: np.ndarray, h: float = 
     p1 = knife_point(fb, theta1 + h, local_uv)
     p0 = knife_point(fb, theta1 - h, local_uv)
     return (p1 - p0) / (2.0 * h)
+
+
+def solve_scalar(fb: FourBar, theta1: float) -> tuple[float, float, float, float]:
+    """Scalar fast path of ``solve``: (B_x, B_y, theta2, theta3) for one crank angle."""
+    bx, by = fb.l1 * math.cos(theta1), fb.l1 * math.sin(theta1)
+    dx = fb.l4 * math.cos(fb.frame_angle_rad)
+    dy = fb.l4 * math.sin(fb.frame_angle_rad)
+    ux, uy = dx - bx, dy - by
+    r = math.hypot(ux, uy)
+    ux, uy = ux / r, uy / r
+    a = (fb.l2**2 - fb.l3**2 + r**2) / (2.0 * r)
+    h = math.sqrt(max(fb.l2**2 - a * a, 0.0))
+    cx = bx + a * ux - BRANCH * h * uy
+    cy = by + a * uy + BRANCH * h * ux
+    return bx, by, math.atan2(cy - by, cx - bx), math.atan2(cy - dy, cx - dx)

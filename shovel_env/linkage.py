@@ -56,7 +56,7 @@ ROD_AREA_M2 = 0.040 * 0.012
 ROCKER_AREA_M2 = 0.030 * 0.010
 
 #: Fraction of a joint's position drift that pymunk corrects per substep.
-JOINT_CORRECTION = 0.15
+JOINT_CORRECTION = 0.02
 
 #: Allowed ranges of the constructor's lengths, mm (the uniform design's ranges lie inside).
 CRANK_RANGE_MM = (100.0, 200.0)
@@ -472,6 +472,24 @@ class Linkage:
             pe += m * GRAVITY_MPS2 * b.local_to_world((cx, cy))[1]
         return ke, pe
 
+    def _project(self) -> None:
+        """Put the rod and rocker back on the exact loop-closure pose for the crank's angle.
+
+        Post-stabilisation of the position drift that pymunk's velocity-level joints leave
+        (its own drift correction, made strong enough to hold 0.5 mm at 165 r/min, goes
+        unstable near the transmission-angle extremes when the crank turns slowly).
+        Velocities are left as the solver made them. Called after the energies for the
+        power balance are read, so the projection does not enter the torque's sign.
+        """
+        a = self.carriage.position
+        th1 = self.crank.angle - self.carriage.angle
+        bx, by, th2, th3 = geometry.solve_scalar(self.fourbar, th1)
+        self.crank.position = a
+        self.rod.position = (a[0] + bx, a[1] + by)
+        self.rod.angle = th2 + 2.0 * math.pi * round((self.rod.angle - th2) / (2.0 * math.pi))
+        self.rocker.position = (a[0] + self._d_local[0], a[1] + self._d_local[1])
+        self.rocker.angle = th3 + 2.0 * math.pi * round((self.rocker.angle - th3) / (2.0 * math.pi))
+
     def _set_joint_bias(self, h: float) -> None:
         """Joint drift correction: about ``JOINT_CORRECTION`` of the error per substep h."""
         if h == self._bias_h:
@@ -547,6 +565,7 @@ class Linkage:
             space.step(h)
             impulse += motor.impulse
         ke1, pe1 = self._energy()
+        self._project()
         dxc = self.carriage.position[0] - xc0
         cog1 = rod.local_to_world(rod.center_of_gravity)
         # Work of the loads in the carriage frame: the force on the centre of gravity's

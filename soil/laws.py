@@ -96,7 +96,7 @@ def hertz_mindlin(
     Args: overlap ``delta`` (m, > 0); relative normal and tangential velocity of the
     second body at the contact ``v_n``, ``v_t`` (m/s) and relative spin
     ``w_rel = omega_i - omega_j`` (rad/s) over the step (they drive the springs); the same
-    three predicted at the end of the step (they drive the dashpots); time step (s);
+    three for the dashpots (the kernels pass the same half-step values); time step (s);
     tangential spring displacement (m) and rolling spring moment (N m) from the previous
     step; E* (Pa), G* (Pa), R* (m), m* (kg), I_r (kg m^2); friction; rolling friction;
     damping coefficient ``alpha`` (-); rolling damping ratio (-).

@@ -5,12 +5,11 @@ int64); the bond arrays; the parameter vector ``prm`` (float64) and the counters
 """
 
 # particle floats
-X, Y, VX, VY, W, TH, FX, FY, TQ, R, M, IM, II, XR, YR, VPX, VPY, WP = range(18)
-NPF = 18
-# VX, VY, W hold the half-step velocities during the force evaluation (their product with
-# dt is the exact displacement, used by the incremental springs); VPX, VPY, WP hold the
-# predicted full-step velocities v_half + dt/2 F_prev/m, used by the dashpots so that the
-# damping is second-order accurate.
+X, Y, VX, VY, W, TH, FX, FY, TQ, R, M, IM, II, XR, YR = range(15)
+NPF = 15
+# During the force evaluation VX, VY, W hold the half-step velocities (velocity Verlet);
+# springs and dashpots both use them. (Dashpots on a predicted full-step velocity were
+# tried: second-order damping, but the stable step of a damped spring fell by 20-40 %.)
 
 # particle ints
 AWAKE, QUIET, NB0, NBB = range(4)

@@ -200,14 +200,17 @@ class SoilParams:
         omega_max^2 <= 2 z (K_n + 2.5 K_s) / m_min (Gershgorin bound on the mass-normalised
         stiffness of a particle with z = BONDS_PER_PARTICLE_MAX bonds of the largest bond
         stiffness K = k A; the 2.5 K_s term is the tangential spring acting on the spin,
-        r^2/I = 2.5/m for a sphere). ``stiffness_scale`` is the largest soil-variation factor.
+        r^2/I = 2.5/m for a sphere), times ``sqrt(1 + zeta^2) - zeta`` for the bond dashpot
+        of damping ratio zeta (explicit-integration limit of a damped oscillator).
+        ``stiffness_scale`` is the largest soil-variation factor.
         """
         r_min, r_max = self.radius_range_m
         m_min = 4.0 / 3.0 * math.pi * r_min**3 * self.density_kg_m3
         area = math.pi * (self.bonding_ratio * r_max) ** 2
         k = (self.bond_kn_Pa_m + 2.5 * self.bond_ks_Pa_m) * area * stiffness_scale
         omega = math.sqrt(2.0 * BONDS_PER_PARTICLE_MAX * k / m_min)
-        return 2.0 / omega
+        z = self.bond_damping
+        return 2.0 / omega * (math.sqrt(1.0 + z * z) - z)
 
     def stable_dt_s(self, stiffness_scale: float = 1.0) -> float:
         """Largest time step accepted (s): min(0.2 Rayleigh time, 0.7 bond critical step)."""
@@ -238,8 +241,21 @@ def _alpha_cached(e: float) -> float:
 #: The paper's Table 3, unchanged (EDEM bonds are undamped).
 PAPER_TABLE3 = SoilParams(name="paper_table3")
 
-#: Calibrated plane set (see docs/soil.md, "Calibration"). Filled in by soil.calibrate.
-SANDY_CLAY_LOAM = SoilParams(name="sandy_clay_loam", bond_damping=0.2)
+#: Calibrated plane set (docs/soil.md, "Calibration"; commands in soil.calibrate).
+#: Stiffer than Table 3 (G x 20, bond stiffness x 7.4) so that the 100-400 kPa direct
+#: shear stays at overlaps below ~13 % of the radius; bond strengths (0.45 x Table 3) and
+#: rolling friction (0.4) fitted to the paper's direct shear (c = 24.41 kPa,
+#: phi = 31.62 deg): 6-sample mean c = 25.1 kPa, phi = 31.1 deg.
+SANDY_CLAY_LOAM = SoilParams(
+    name="sandy_clay_loam",
+    shear_modulus_Pa=2.5e7,
+    rolling_soil=0.4,
+    bond_kn_Pa_m=3.0e8,
+    bond_ks_Pa_m=1.26e8,
+    bond_sigma_Pa=0.45 * 1.225e5,
+    bond_tau_Pa=0.45 * 8.64e4,
+    bond_damping=0.3,
+)
 
 _SETS = {p.name: p for p in (SANDY_CLAY_LOAM, PAPER_TABLE3)}
 

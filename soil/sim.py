@@ -132,7 +132,9 @@ class SoilSim:
         P[:, L.IM] = 1.0 / m
         P[:, L.II] = 1.0 / inertia
         Q = np.zeros((n, L.NPI), dtype=np.int64)
-        Q[:, L.AWAKE] = 1
+        # with sleeping on, a bed at rest starts asleep; the tools wake what they approach
+        at_rest = not np.any(bed.velocities_m_s) and not np.any(bed.omega_rad_s)
+        Q[:, L.AWAKE] = 0 if (sleep and at_rest) else 1
         self.P, self.Q = P, Q
 
         # -- bonds

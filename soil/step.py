@@ -119,11 +119,8 @@ from .layout import (
     SW_W,
     TH,
     TQ,
-    VPX,
-    VPY,
     VX,
     VY,
-    WP,
     XR,
     YR,
     M,
@@ -197,9 +194,6 @@ def kick_drift(P, act_p, nact, dt, half_skin2):
         P[i, X] += dt * P[i, VX]
         P[i, Y] += dt * P[i, VY]
         P[i, TH] += dt * P[i, W]
-        P[i, VPX] = P[i, VX] + 0.5 * dt * P[i, FX] * P[i, IM]
-        P[i, VPY] = P[i, VY] + 0.5 * dt * P[i, FY] * P[i, IM]
-        P[i, WP] = P[i, W] + 0.5 * dt * P[i, TQ] * P[i, II]
         dx = P[i, X] - P[i, XR]
         dy = P[i, Y] - P[i, YR]
         if dx * dx + dy * dy > half_skin2:
@@ -254,12 +248,6 @@ def pair_forces(P, Q, pair_ij, pair_h, act_pair, nact, prm, dt):
         wj = P[j, W]
         vn = dvx * nx + dvy * ny
         vt = dvx * tx + dvy * ty - wi * ai - wj * aj
-        pvx = P[j, VPX] - P[i, VPX]
-        pvy = P[j, VPY] - P[i, VPY]
-        pwi = P[i, WP]
-        pwj = P[j, WP]
-        pvn = pvx * nx + pvy * ny
-        pvt = pvx * tx + pvy * ty - pwi * ai - pwj * aj
         mi = P[i, M]
         mj = P[j, M]
         mstar = mi * mj / (mi + mj)
@@ -268,7 +256,7 @@ def pair_forces(P, Q, pair_ij, pair_h, act_pair, nact, prm, dt):
         irj = 0.4 * mj * rj * rj + mj * rj * rj
         iroll = iri * irj / (iri + irj)
         fn, ft, mr, ht, hr = hertz_mindlin(
-            rs - d, vn, vt, wi - wj, pvn, pvt, pwi - pwj, dt, pair_h[p, 0], pair_h[p, 1],
+            rs - d, vn, vt, wi - wj, vn, vt, wi - wj, dt, pair_h[p, 0], pair_h[p, 1],
             e_s, g_s, rstar, mstar, iroll, mu, mur, al, eta,
         )
         pair_h[p, 0] = ht
@@ -307,13 +295,8 @@ def bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, nact, dt, cnt)
         dvy = P[j, VY] - P[i, VY]
         wi = P[i, W]
         wj = P[j, W]
+        vn = dvx * nx + dvy * ny
         vt = dvx * tx + dvy * ty - wi * ai - wj * aj
-        pvx = P[j, VPX] - P[i, VPX]
-        pvy = P[j, VPY] - P[i, VPY]
-        pwi = P[i, WP]
-        pwj = P[j, WP]
-        pvn = pvx * nx + pvy * ny
-        pvt = pvx * tx + pvy * ty - pwi * ai - pwj * aj
         fn_el = bond_p[b, B_KN] * (d - bond_p[b, B_D0])
         fs_el = bond_f[b, BF_S] + bond_p[b, B_KS] * vt * dt
         m_el = bond_p[b, B_KB] * ((P[j, TH] - P[i, TH]) - bond_p[b, B_TH0])
@@ -336,9 +319,9 @@ def bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, nact, dt, cnt)
         bond_f[b, BF_N] = fn_el
         bond_f[b, BF_S] = fs_el
         bond_f[b, BF_M] = m_el
-        fn = fn_el + bond_p[b, B_CN] * pvn
-        ft = fs_el + bond_p[b, B_CS] * pvt
-        mb = m_el + bond_p[b, B_CB] * (pwj - pwi)
+        fn = fn_el + bond_p[b, B_CN] * vn
+        ft = fs_el + bond_p[b, B_CS] * vt
+        mb = m_el + bond_p[b, B_CB] * (wj - wi)
         fx = fn * nx + ft * tx
         fy = fn * ny + ft * ty
         P[i, FX] += fx
@@ -458,15 +441,10 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
                     wi = P[i, W]
                     vn = dvx * nx + dvy * ny
                     vt = dvx * tx + dvy * ty - wi * ai
-                    pvx = vcx - P[i, VPX]
-                    pvy = vcy - P[i, VPY]
-                    pwi = P[i, WP]
-                    pvn = pvx * nx + pvy * ny
-                    pvt = pvx * tx + pvy * ty - pwi * ai
                     mi = P[i, M]
                     iroll = 1.4 * mi * ri * ri
                     fn, ft, mr, ht, hr = hertz_mindlin(
-                        delta, vn, vt, wi - w_t, pvn, pvt, pwi - w_t, dt, th_t[s, i], th_r[s, i],
+                        delta, vn, vt, wi - w_t, vn, vt, wi - w_t, dt, th_t[s, i], th_r[s, i],
                         e_s, g_s, ri, mi, iroll, mu, mur, al, eta,
                     )
                     th_t[s, i] = ht
@@ -488,13 +466,10 @@ def _wall(P, wall_h, i, slot, delta, nx, ny, ai, e_s, g_s, mu, mur, al, eta, dt)
     wi = P[i, W]
     vn = -(P[i, VX] * nx + P[i, VY] * ny)
     vt = -(P[i, VX] * tx + P[i, VY] * ty) - wi * ai
-    pwi = P[i, WP]
-    pvn = -(P[i, VPX] * nx + P[i, VPY] * ny)
-    pvt = -(P[i, VPX] * tx + P[i, VPY] * ty) - pwi * ai
     mi = P[i, M]
     ri = P[i, R]
     fn, ft, mr, ht, hr = hertz_mindlin(
-        delta, vn, vt, wi, pvn, pvt, pwi, dt, wall_h[i, 2 * slot], wall_h[i, 2 * slot + 1],
+        delta, vn, vt, wi, vn, vt, wi, dt, wall_h[i, 2 * slot], wall_h[i, 2 * slot + 1],
         e_s, g_s, ri, mi, 1.4 * mi * ri * ri, mu, mur, al, eta,
     )
     wall_h[i, 2 * slot] = ht

@@ -1,0 +1,249 @@
+"""Virtual laboratory tests: ``python -m soil.calibrate {direct-shear,ucs,repose}``.
+
+With ``--json`` each command prints exactly one JSON object on stdout (progress goes to
+stderr). All stresses are forces per (length x slab thickness), see :mod:`soil.params`.
+
+direct-shear
+    A bonded sample ``W x H`` (0.24 x 0.12 m) is deposited and bonded like the bed, then
+    held by five rigid walls (the tool machinery): two fixed lower side walls, two upper
+    side walls and a top platen. The platen is servo-controlled to the normal stress
+    (consolidation for ``CONSOLIDATE_S``), then the upper box (side walls and platen) moves
+    at ``SHEAR_SPEED_M_S`` along x with the servo still on. The shear stress is the force the
+    upper box needs over ``W x slab``; its peak at each normal stress (100, 200, 300, 400 kPa
+    as in the paper) is fitted by least squares to ``tau = c + sigma tan(phi)``.
+ucs
+    A bonded 2:1 sample (0.12 x 0.24 m) on the floor, sides free, compressed by a top platen
+    moving down at ``UCS_SPEED_M_S``; peak axial stress and the axial strain at the peak.
+repose
+    An unbonded column (0.15 x 0.3 m) released on the floor; after settling, the angle of
+    the two flanks from a straight-line fit of the surface between 15 % and 75 % of the heap
+    height.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+from .bed import Bed, build_bed
+from .params import SoilParams, get_params, param_set_names
+from .sim import SoilSim
+from .tools import Tool
+
+SHEAR_W_M, SHEAR_H_M = 0.24, 0.12
+SHEAR_GAP_M = 0.002
+SHEAR_SPEED_M_S = 0.05
+SHEAR_DISTANCE_M = 0.018
+CONSOLIDATE_S = 0.15
+SERVO_GAIN_M_S = 0.1
+STEP_S = 0.001
+NORMAL_STRESSES_KPA = (100.0, 200.0, 300.0, 400.0)
+UCS_W_M, UCS_H_M = 0.12, 0.24
+UCS_SPEED_M_S = 0.02
+REPOSE_W_M, REPOSE_H_M = 0.15, 0.3
+WALL_T_M = 0.004
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _wall(x0: float, y0: float, x1: float, y1: float, slab: float) -> Tool:
+    # width = slab thickness: the loads stay in slab units
+    return Tool(points_local_m=[[x0, y0], [x1, y1]], width_m=[slab], thickness_m=WALL_T_M)
+
+
+def _top_of(sim: SoilSim) -> float:
+    pos, r = sim.positions_m, sim.radii_m
+    return float((pos[:, 1] + r).max())
+
+
+def direct_shear_once(params: SoilParams, sigma_kpa: float, seed: int = 0,
+                      w: float = SHEAR_W_M, h: float = SHEAR_H_M,
+                      distance: float = SHEAR_DISTANCE_M) -> dict:
+    """One direct-shear run at ``sigma_kpa``; returns the peak shear stress (kPa) and curve."""
+    bed = build_bed(params, length_m=w, depth_m=h, seed=seed)
+    slab = params.slab_thickness_m
+    half = 0.5 * WALL_T_M
+    ys = -0.5 * h
+    g = 0.5 * SHEAR_GAP_M
+    tools = [
+        _wall(-half, -h - 0.01, -half, ys - g, slab),  # lower left (fixed)
+        _wall(w + half, -h - 0.01, w + half, ys - g, slab),  # lower right (fixed)
+        _wall(-half, ys + g, -half, 0.15, slab),  # upper left
+        _wall(w + half, ys + g, w + half, 0.15, slab),  # upper right
+        _wall(-0.02, 0.0, w + 0.02, 0.0, slab),  # platen (body origin at its centre line)
+    ]
+    sim = SoilSim(bed, tools=tools, walls=("floor",), sleep=False)
+    y_pl = _top_of(sim) + half
+    x_up = 0.0
+    target = sigma_kpa * 1e3 * w * slab
+    area = w * slab
+    curve = []
+    t_cons = CONSOLIDATE_S
+    n_shear = int(round(distance / SHEAR_SPEED_M_S / STEP_S))
+    n_cons = int(round(t_cons / STEP_S))
+    fy = 0.0
+    for k in range(n_cons + n_shear):
+        vx = SHEAR_SPEED_M_S if k >= n_cons else 0.0
+        vy = -float(np.clip(SERVO_GAIN_M_S * (target - fy) / target, -0.2, 0.2))
+        poses = np.array([[0, 0, 0], [0, 0, 0], [x_up, 0, 0], [x_up, 0, 0], [x_up, y_pl, 0]], float)
+        vels = np.array([[0, 0, 0], [0, 0, 0], [vx, 0, 0], [vx, 0, 0], [vx, vy, 0]], float)
+        loads = sim.advance(STEP_S, poses, vels)
+        x_up += vx * STEP_S
+        y_pl += vy * STEP_S
+        fy = float(loads.total_force_N[4, 1])
+        if k >= n_cons:
+            fx = float(loads.total_force_N[2:, 0].sum())
+            curve.append((x_up, fy / area / 1e3, -fx / area / 1e3))
+    c = np.array(curve)
+    # peak of the shear stress, smoothed over 5 ms to take out contact rattle
+    tau = np.convolve(c[:, 2], np.ones(5) / 5, mode="same")
+    k = int(np.argmax(tau))
+    return {
+        "normal_stress_kPa": float(c[:, 1].mean()),
+        "peak_shear_kPa": float(tau[k]),
+        "displacement_at_peak_m": float(c[k, 0]),
+        "bonds_broken": sim.bonds_broken_tension + sim.bonds_broken_shear,
+        "n_particles": bed.n_particles,
+    }
+
+
+def direct_shear(params: SoilParams, seeds=(0,), stresses=NORMAL_STRESSES_KPA, **kw) -> dict:
+    """Direct shear at several normal stresses; Mohr-Coulomb fit (kPa, degrees)."""
+    sig, tau = [], []
+    for s in stresses:
+        vals = []
+        for seed in seeds:
+            t0 = time.perf_counter()
+            r = direct_shear_once(params, s, seed=seed, **kw)
+            _log(f"[direct-shear] sigma {s:.0f} kPa seed {seed}: measured sigma "
+                 f"{r['normal_stress_kPa']:.1f}, peak tau {r['peak_shear_kPa']:.1f} kPa "
+                 f"({time.perf_counter() - t0:.1f} s)")
+            vals.append(r)
+        sig.append(float(np.mean([v["normal_stress_kPa"] for v in vals])))
+        tau.append(float(np.mean([v["peak_shear_kPa"] for v in vals])))
+    slope, icpt = np.polyfit(sig, tau, 1)
+    return {
+        "test": "direct-shear",
+        "params": params.name,
+        "cohesion_kPa": float(icpt),
+        "friction_angle_deg": float(math.degrees(math.atan(slope))),
+        "normal_stress_kPa": sig,
+        "peak_shear_kPa": tau,
+        "target_normal_stress_kPa": list(stresses),
+        "seeds": list(seeds),
+        "paper_cohesion_kPa": 24.41,
+        "paper_friction_angle_deg": 31.62,
+    }
+
+
+def ucs(params: SoilParams, seed: int = 0, w: float = UCS_W_M, h: float = UCS_H_M,
+        max_strain: float = 0.08) -> dict:
+    """Unconfined compression of a bonded 2:1 sample: peak stress (kPa), strain at peak."""
+    bed = build_bed(params, length_m=w, depth_m=h, seed=seed)
+    slab = params.slab_thickness_m
+    half = 0.5 * WALL_T_M
+    sim = SoilSim(bed, tools=[_wall(-0.05, 0.0, w + 0.05, 0.0, slab)], walls=("floor",),
+                  sleep=False)
+    y0 = _top_of(sim) + half
+    height = y0 - half + h
+    area = w * slab
+    n = int(round(max_strain * height / UCS_SPEED_M_S / STEP_S))
+    stress, strain = [], []
+    y = y0
+    for k in range(n):
+        loads = sim.advance(STEP_S, np.array([[0.0, y, 0.0]]), np.array([[0.0, -UCS_SPEED_M_S, 0.0]]))
+        y -= UCS_SPEED_M_S * STEP_S
+        stress.append(loads.total_force_N[0, 1] / area / 1e3)
+        strain.append((k + 1) * UCS_SPEED_M_S * STEP_S / height)
+        if k % 200 == 0:
+            _log(f"[ucs] strain {strain[-1]:.4f} stress {stress[-1]:.1f} kPa")
+    s = np.convolve(np.array(stress), np.ones(5) / 5, mode="same")
+    k = int(np.argmax(s))
+    return {
+        "test": "ucs",
+        "params": params.name,
+        "peak_stress_kPa": float(s[k]),
+        "strain_at_peak": float(strain[k]),
+        "bonds_broken": sim.bonds_broken_tension + sim.bonds_broken_shear,
+        "paper_ucs_kPa": 122.49,
+        "paper_strain_at_peak": 0.0375,
+        "mohr_coulomb_ucs_kPa": 2 * 24.41 * math.cos(math.radians(31.62))
+        / (1 - math.sin(math.radians(31.62))),
+    }
+
+
+def repose(params: SoilParams, seed: int = 0, w: float = REPOSE_W_M, h: float = REPOSE_H_M,
+           settle_s: float = 1.5) -> dict:
+    """Angle of repose (degrees) of an unbonded column collapsing on the floor."""
+    col = build_bed(params, length_m=w, depth_m=h, seed=seed)
+    span = 1.2
+    shift = 0.5 * span - 0.5 * w
+    pos = col.positions_m + np.array([shift, 0.0])
+    bed = Bed.from_particles(params, pos, col.radii_m, span, h)
+    sim = SoilSim(bed, walls=("floor",), sleep=False)
+    t = 0.0
+    while t < settle_s:
+        sim.advance(0.05)
+        t += 0.05
+        v = float(np.hypot(*sim.velocities_m_s.T).mean())
+        _log(f"[repose] t {t:.2f} s mean speed {v:.2e} m/s")
+        if t > 0.4 and v < 2e-3:
+            break
+    xs = np.linspace(0.0, span, 600)
+    y = np.asarray(sim.surface_height_m(xs)) + h  # height above the floor
+    top = y.max()
+    xc = xs[np.argmax(y)]
+    angles = []
+    for side in (xs < xc, xs > xc):
+        sel = side & (y > 0.15 * top) & (y < 0.75 * top)
+        if sel.sum() >= 5:
+            slope = np.polyfit(xs[sel], y[sel], 1)[0]
+            angles.append(math.degrees(math.atan(abs(slope))))
+    return {
+        "test": "repose",
+        "params": params.name,
+        "angle_deg": float(np.mean(angles)) if angles else float("nan"),
+        "angles_deg": angles,
+        "heap_height_m": float(top),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m soil.calibrate", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("test", choices=["direct-shear", "ucs", "repose"])
+    ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    ap.add_argument("--params", default="sandy_clay_loam", choices=param_set_names())
+    ap.add_argument("--seeds", type=int, default=6, help="samples averaged (seeds 0..n-1)")
+    ap.add_argument("--quick", action="store_true",
+                    help="tiny samples and short runs (checks the plumbing, not the physics)")
+    a = ap.parse_args(argv)
+    p = get_params(a.params)
+    t0 = time.perf_counter()
+    if a.test == "direct-shear":
+        kw = dict(w=0.1, h=0.06, distance=0.003) if a.quick else {}
+        stresses = (100.0, 400.0) if a.quick else NORMAL_STRESSES_KPA
+        out = direct_shear(p, seeds=tuple(range(a.seeds)), stresses=stresses, **kw)
+    elif a.test == "ucs":
+        out = ucs(p, w=0.06, h=0.12, max_strain=0.01) if a.quick else ucs(p)
+    else:
+        out = repose(p, w=0.06, h=0.1, settle_s=0.2) if a.quick else repose(p)
+    out["wall_s"] = time.perf_counter() - t0
+    out["quick"] = bool(a.quick)
+    if a.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k}: {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,78 @@
+"""A tool pushed through a small bonded bed; sleeping against the all-awake run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import soil
+
+
+@pytest.fixture(scope="module")
+def bed(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cache")
+    return soil.build_bed(soil.get_params(), length_m=0.6, depth_m=0.1, seed=0, directory=d)
+
+
+KNIFE = soil.Tool(points_local_m=[[0.0, 0.0], [0.0, -0.08], [0.01, -0.1]], width_m=[0.15, 0.12])
+
+
+def push(bed, sleep, speed=0.5, duration=0.4):
+    sim = soil.SoilSim(bed, tools=[KNIFE], sleep=sleep, threads=1)
+    # the knife tip starts 20 mm above the surface, dives to 50 mm deep at 45 degrees, then
+    # cuts horizontally
+    pose = np.array([[0.06, 0.12, 0.0]])
+    forces, moments, awake = [], [], []
+    for k in range(int(round(duration / 0.002))):
+        vel = np.array([[speed, -speed if k * 0.002 < 0.07 / speed else 0.0, 0.0]])
+        loads = sim.advance(0.002, pose, vel)
+        pose = pose + vel * 0.002
+        forces.append(loads.total_force_N[0])
+        moments.append(loads.total_moment_Nm[0])
+        awake.append(sim.n_awake)
+        # the totals are the segment sums (exact up to round-off)
+        np.testing.assert_allclose(
+            loads.total_force_N[0], loads.force_N[0].sum(axis=0), rtol=1e-12, atol=1e-12
+        )
+    sim.mean_awake = float(np.mean(awake))
+    return sim, np.array(forces), np.array(moments)
+
+
+def test_tool_meets_resistance_and_breaks_bonds(bed):
+    sim, f, _ = push(bed, sleep=False)
+    mean_fx = f[50:, 0].mean()  # after the knife has entered the bed (0.1 s)
+    assert mean_fx < 0.0  # the soil resists the forward (+x) motion
+    assert sim.bonds_broken_tension + sim.bonds_broken_shear > 10
+    assert sim.bond_damage.max() > 0
+    assert np.all(sim.positions_m[:, 0] > 0) and np.all(sim.positions_m[:, 0] < bed.length_m)
+
+
+def test_force_scales_with_width(bed):
+    wide = soil.Tool(points_local_m=KNIFE.points_local_m, width_m=2 * KNIFE.width_m)
+    out = []
+    for tool in (KNIFE, wide):
+        sim = soil.SoilSim(bed, tools=[tool], sleep=False)
+        out.append(
+            sim.advance(0.05, np.array([[0.08, 0.1, 0.0]]), np.array([[0.5, -0.5, 0.0]])).force_N
+        )
+    assert np.abs(out[0]).max() > 0  # the knife did touch the soil
+    np.testing.assert_allclose(out[1], 2 * out[0], rtol=1e-12)  # same slab, twice the width
+
+
+def test_sleeping_agrees_with_all_awake(bed):
+    awake, fa, ma = push(bed, sleep=False)
+    asleep, fs, ms = push(bed, sleep=True)
+    print(f"mean awake {asleep.mean_awake:.0f} of {bed.n_particles}")
+    assert asleep.mean_awake < 0.8 * bed.n_particles  # sleeping did take a share of the bed
+    # Granular flow is chaotic: single trajectories diverge, so the comparison is on the
+    # quantities the env uses. Stated tolerance: mean horizontal force over the cut and
+    # bonds broken within 15 %, surface profile within 3 mm RMS (a fifth of a diameter).
+    assert fs[50:, 0].mean() == pytest.approx(fa[50:, 0].mean(), rel=0.15)
+    nb_a = awake.bonds_broken_tension + awake.bonds_broken_shear
+    nb_s = asleep.bonds_broken_tension + asleep.bonds_broken_shear
+    assert nb_s == pytest.approx(nb_a, rel=0.15)
+    xs = np.linspace(0.02, bed.length_m - 0.02, 100)
+    print(f"force {fs[50:, 0].mean():.1f} vs {fa[50:, 0].mean():.1f} N, bonds {nb_s} vs {nb_a}")
+    rms = np.sqrt(np.mean((awake.surface_height_m(xs) - asleep.surface_height_m(xs)) ** 2))
+    print(f"surface rms {rms * 1e3:.2f} mm")
+    assert rms < 0.003
