@@ -158,7 +158,8 @@ def ucs(params: SoilParams, seed: int = 0, w: float = UCS_W_M, h: float = UCS_H_
     stress, strain = [], []
     y = y0
     for k in range(n):
-        loads = sim.advance(STEP_S, np.array([[0.0, y, 0.0]]), np.array([[0.0, -UCS_SPEED_M_S, 0.0]]))
+        loads = sim.advance(STEP_S, np.array([[0.0, y, 0.0]]),
+                            np.array([[0.0, -UCS_SPEED_M_S, 0.0]]))
         y -= UCS_SPEED_M_S * STEP_S
         stress.append(loads.total_force_N[0, 1] / area / 1e3)
         strain.append((k + 1) * UCS_SPEED_M_S * STEP_S / height)

@@ -1,0 +1,69 @@
+"""Benchmark the pymunk linkage on its own: multibody steps per second.
+
+    python -m shovel_env.bench_linkage [--json] [--repeats 5]
+
+Prints the median over repeats of the wall time of one 1 ms multibody step (four 0.25 ms
+pymunk substeps, power balance, gauge moment, loop-closure projection) with a soil-like
+distributed load of 10 point loads held on the knife, and the ratio against a bare
+``pymunk.Space.step`` of the same bodies in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+
+import numpy as np
+
+from shovel_env.linkage import Linkage
+
+
+def _time(fn, n: int) -> float:
+    t = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t) / n
+
+
+def run(repeats: int = 5, n_steps: int = 4000) -> dict:
+    """Measure; returns the figures as a dict."""
+    link = Linkage(crank_length_mm=155, shovel_length_mm=185)
+    link.set_speeds(0.45, 140)
+    link.start_at_speed()
+    pts = np.array(link.knife_polyline_m())
+    mids = 0.5 * (pts[1:] + pts[:-1])
+    k = len(mids)
+    link.set_distributed_load("soil", mids, np.tile([-30.0, 40.0], (k, 1)), np.zeros(k))
+    step = [_time(lambda: link.step(1e-3), n_steps) for _ in range(repeats)]
+    bare = [_time(lambda: link.space.step(2.5e-4), 4 * n_steps) for _ in range(repeats)]
+    med = statistics.median(step)
+    return {
+        "machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
+        "repeats": repeats,
+        "step_1ms_us": med * 1e6,
+        "steps_per_s": 1.0 / med,
+        "wall_s_per_sim_s": med / 1e-3,
+        "bare_pymunk_substep_us": statistics.median(bare) * 1e6,
+        "ratio_step_to_4_bare_substeps": med / (4 * statistics.median(bare)),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(description="linkage benchmark")
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args(argv)
+    res = run(args.repeats)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for key, val in res.items():
+            print(f"{key:32s} {val:.4g}" if isinstance(val, float) else f"{key:32s} {val}")
+
+
+if __name__ == "__main__":
+    main()

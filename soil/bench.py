@@ -1,0 +1,300 @@
+"""Benchmark: ``python -m soil.bench [--json] [--duration S]``.
+
+The default bonded bed (``sandy_clay_loam``, 3.5 x 0.2 m, seed 0) with one knife
+(points (0, 0), (0, -0.1), (0.01, -0.18) m; widths 0.15, 0.12 m) whose body origin runs
+on a crank circle of radius 0.15 m at 165 r/min (tip speed ~2.6 m/s) about a centre
+0.17 m above the surface advancing at 0.3 m/s, starting at the top of the circle (knife
+out of the soil): it dips ~0.16 m deep once per turn. One :meth:`SoilSim.advance` call
+per 1 ms multibody step.
+
+Reported (medians of ``--repeats`` runs): particle-steps per second counting every
+particle of the bed (sleepers are advanced in time too) and counting awake particles
+only, wall seconds per simulated second, the same with all particles awake, the
+two-thread figure, the time split between phases (measured by driving the same phase
+kernels from Python with perf_counter_ns, the per-call dispatch cost measured on empty
+calls subtracted), and a baseline of the same bed in pymunk (circles, one DampedSpring per
+bond, a kinematic segment as the knife, same time step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+
+import numba
+import numpy as np
+
+from . import layout as L
+from .bed import build_bed
+from .params import get_params
+from .sim import SoilSim
+from .step import (
+    bond_forces,
+    kick,
+    kick_drift,
+    pair_forces,
+    place_tools,
+    rebuild,
+    refresh_active,
+    sleep_update,
+    tool_forces,
+    wall_forces,
+    zero_forces,
+)
+from .tools import Tool
+
+KNIFE = dict(points_local_m=[[0.0, 0.0], [0.0, -0.1], [0.01, -0.18]], width_m=[0.15, 0.12])
+CRANK_R_M, CRANK_RPM, CENTRE_Y_M, FORWARD_M_S, X0_M = 0.15, 165.0, 0.17, 0.3, 0.4
+STEP_S = 0.001
+
+
+def crank_pose(t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (x, y, theta) and velocity of the knife's body origin at time t (s)."""
+    w = CRANK_RPM * 2 * math.pi / 60
+    a = math.pi / 2 - w * t
+    pose = np.array([[X0_M + FORWARD_M_S * t + CRANK_R_M * math.cos(a),
+                      CENTRE_Y_M + CRANK_R_M * math.sin(a), 0.0]])
+    vel = np.array([[FORWARD_M_S + CRANK_R_M * w * math.sin(a), -CRANK_R_M * w * math.cos(a), 0.0]])
+    return pose, vel
+
+
+def run_cut(bed, duration_s: float, sleep: bool, threads: int) -> dict:
+    sim = SoilSim(bed, tools=[Tool(**KNIFE)], sleep=sleep, threads=threads)
+    n = int(round(duration_s / STEP_S))
+    awake = 0
+    nsub = 0
+    fmax = 0.0
+    t0 = time.perf_counter()
+    for k in range(n):
+        pose, vel = crank_pose(k * STEP_S)
+        loads = sim.advance(STEP_S, pose, vel)
+        awake += sim.n_awake * loads.n_substeps
+        nsub += loads.n_substeps
+        fmax = max(fmax, float(np.hypot(*loads.total_force_N[0])))
+    wall = time.perf_counter() - t0
+    return {
+        "wall_s": wall,
+        "sim_s": duration_s,
+        "substeps": nsub,
+        "particle_steps_per_s": bed.n_particles * nsub / wall,
+        "awake_particle_steps_per_s": awake / wall,
+        "mean_awake": awake / nsub,
+        "wall_s_per_sim_s": wall / duration_s,
+        "bonds_broken": sim.bonds_broken_tension + sim.bonds_broken_shear,
+        "peak_force_N": fmax,
+        "rebuilds": sim.n_rebuilds,
+    }
+
+
+def profile_split(bed, duration_s: float) -> dict:
+    """Seconds per phase for a cut with sleeping on, phases driven from Python."""
+    sim = SoilSim(bed, tools=[Tool(**KNIFE)], sleep=True, threads=1)
+    P, Q, cnt, prm = sim.P, sim.Q, sim.cnt, sim.prm
+    dt = sim.dt_s
+    half_skin2 = (0.5 * prm[L.P_SKIN]) ** 2
+    names = ("integration", "neighbour_search", "contacts", "bonds", "tools_walls", "sleeping")
+    tot = dict.fromkeys(names, 0)
+    calls = dict.fromkeys(names, 0)
+    n = P.shape[0]
+    pc = time.perf_counter_ns
+
+    def reb():
+        rebuild(P, n, prm, sim.cell_start, sim.cell_list, sim.cell_idx, sim.pair_ij,
+                sim.pair_h, sim.new_ij, sim.new_h, cnt)
+
+    def refresh():
+        refresh_active(n, Q, sim.pair_ij, sim.bond_ij, sim.bond_st, sim.act_p, sim.act_pair,
+                       sim.act_bond, cnt)
+
+    nstep = int(round(duration_s / STEP_S))
+    for k in range(nstep):
+        pose, vel = crank_pose(k * STEP_S)
+        sim.tool_q[:, 0:3] = pose
+        sim.tool_q[:, 3:6] = vel
+        nsub = max(1, math.ceil(STEP_S / dt - 1e-9))
+        h = STEP_S / nsub
+        for s in range(nsub):
+            t = pc()
+            need = kick_drift(P, sim.act_p, cnt[L.C_NACT_P], h, half_skin2)
+            tot["integration"] += pc() - t
+            calls["integration"] += 1
+            if need or cnt[L.C_REFRESH]:
+                t = pc()
+                if need:
+                    reb()
+                refresh()
+                tot["neighbour_search"] += pc() - t
+                calls["neighbour_search"] += 1
+            t = pc()
+            place_tools(sim.seg, sim.seg_i, sim.tool_q, (s + 1) * h, sim.segw)
+            zero_forces(P, sim.act_p, cnt[L.C_NACT_P], 0.0, prm[L.P_GY])
+            tot["integration"] += pc() - t
+            calls["integration"] += 2
+            t = pc()
+            pair_forces(P, Q, sim.pair_ij, sim.pair_h, sim.act_pair, cnt[L.C_NACT_PAIR], prm, h)
+            tot["contacts"] += pc() - t
+            calls["contacts"] += 1
+            t = pc()
+            bond_forces(P, Q, sim.bond_ij, sim.bond_p, sim.bond_f, sim.bond_st, sim.act_bond,
+                        cnt[L.C_NACT_BOND], h, cnt)
+            tot["bonds"] += pc() - t
+            calls["bonds"] += 1
+            t = pc()
+            tool_forces(P, Q, sim.seg, sim.seg_i, sim.segw, sim.th_t, sim.th_r, sim.seg_load,
+                        prm, sim.cell_start, sim.cell_list, h, cnt)
+            wall_forces(P, sim.wall_h, sim.act_p, cnt[L.C_NACT_P], prm, h)
+            tot["tools_walls"] += pc() - t
+            calls["tools_walls"] += 2
+            t = pc()
+            kick(P, sim.act_p, cnt[L.C_NACT_P], h, 0.0)
+            tot["integration"] += pc() - t
+            calls["integration"] += 1
+            cnt[L.C_STEP] += 1
+            if cnt[L.C_STEP] % int(prm[L.P_SLEEP_EVERY]) == 0:
+                t = pc()
+                sleep_update(P, Q, n, sim.pair_ij, sim.act_pair, sim.bond_ij, sim.bond_st,
+                             sim.act_bond, sim.seg, sim.segw, prm, sim.cell_start,
+                             sim.cell_list, sim.dmin, cnt)
+                tot["sleeping"] += pc() - t
+                calls["sleeping"] += 1
+    # dispatch cost of one call with empty work
+    empty = np.zeros(0, dtype=np.int64)
+    t = pc()
+    for _ in range(2000):
+        pair_forces(P, Q, sim.pair_ij, sim.pair_h, empty, 0, prm, dt)
+    per_call = (pc() - t) / 2000
+    out = {k: max(tot[k] - calls[k] * per_call, 0) * 1e-9 for k in names}
+    out["dispatch_ns_per_call_subtracted"] = per_call
+    out["sim_s"] = duration_s
+    return out
+
+
+def pymunk_baseline(bed, duration_s: float, dt_s: float) -> dict:
+    """The same bed in pymunk: circles, a DampedSpring per bond, a kinematic knife."""
+    import pymunk
+
+    p = bed.params
+    space = pymunk.Space()
+    space.gravity = (0.0, -p.gravity_m_s2)
+    space.iterations = 10
+    bodies = []
+    for (x, y), r in zip(bed.positions_m, bed.radii_m, strict=True):
+        m = 4 / 3 * math.pi * r**3 * p.density_kg_m3
+        b = pymunk.Body(m, pymunk.moment_for_circle(m, 0, r))
+        b.position = (float(x), float(y))
+        c = pymunk.Circle(b, float(r))
+        c.friction = p.friction_soil
+        c.elasticity = p.restitution_soil
+        space.add(b, c)
+        bodies.append(b)
+    lam = p.bonding_ratio
+    for i, j in bed.bond_ij:
+        rb = lam * min(bed.radii_m[i], bed.radii_m[j])
+        k = p.bond_kn_Pa_m * math.pi * rb**2
+        d0 = float(np.hypot(*(bed.positions_m[j] - bed.positions_m[i])))
+        s = pymunk.DampedSpring(bodies[i], bodies[j], (0, 0), (0, 0), d0, k, 0.1 * math.sqrt(k))
+        s.collide_bodies = True
+        space.add(s)
+    static = space.static_body
+    L_, D = bed.length_m, bed.depth_m
+    for a, b in (((0, -D), (L_, -D)), ((0, -D), (0, 0.5)), ((L_, -D), (L_, 0.5))):
+        seg = pymunk.Segment(static, a, b, 0.002)
+        seg.friction = p.friction_steel
+        space.add(seg)
+    knife = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+    space.add(knife)
+    pts = KNIFE["points_local_m"]
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        seg = pymunk.Segment(knife, tuple(a), tuple(b), 0.002)
+        seg.friction = p.friction_steel
+        space.add(seg)
+    nsub = max(1, math.ceil(STEP_S / dt_s - 1e-9))
+    h = STEP_S / nsub
+    n = int(round(duration_s / STEP_S))
+    t0 = time.perf_counter()
+    for k in range(n):
+        pose, vel = crank_pose(k * STEP_S)
+        knife.position = (float(pose[0, 0]), float(pose[0, 1]))
+        knife.velocity = (float(vel[0, 0]), float(vel[0, 1]))
+        for _ in range(nsub):
+            space.step(h)
+    wall = time.perf_counter() - t0
+    return {"wall_s": wall, "sim_s": duration_s, "wall_s_per_sim_s": wall / duration_s,
+            "particle_steps_per_s": bed.n_particles * n * nsub / wall,
+            "n_springs": int(bed.bond_ij.shape[0]), "pymunk": pymunk.version}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m soil.bench", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds per run")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--baseline-duration", type=float, default=0.05)
+    ap.add_argument("--no-baseline", action="store_true")
+    a = ap.parse_args(argv)
+    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    p = get_params("sandy_clay_loam")
+    t = time.perf_counter()
+    bed = build_bed(p, length_m=3.5, depth_m=0.2, seed=0, verbose=True)
+    log(f"[bench] bed {bed.n_particles} particles, {bed.n_bonds} bonds "
+        f"({'cache' if bed.from_cache else 'built'}, {time.perf_counter() - t:.1f} s)")
+    run_cut(bed, 0.01, True, 1)  # compile / warm up
+    runs = {}
+    for label, sleep, th in (("sleep_1t", True, 1), ("sleep_2t", True, 2), ("awake_1t", False, 1)):
+        dur = a.duration if sleep else min(a.duration, 0.3)
+        rs = [run_cut(bed, dur, sleep, th) for _ in range(a.repeats)]
+        med = {k: float(np.median([r[k] for r in rs])) for k in rs[0]}
+        runs[label] = med
+        log(f"[bench] {label}: {med['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s, "
+            f"{med['wall_s_per_sim_s']:.2f} wall s per sim s, mean awake {med['mean_awake']:.0f}")
+    split = profile_split(bed, min(a.duration, 0.3))
+    log(f"[bench] split {split}")
+    numba.set_num_threads(1)
+    out = {
+        "n_particles": bed.n_particles,
+        "n_bonds": bed.n_bonds,
+        "dt_s": SoilSim(bed).dt_s,
+        "particle_steps_per_s": runs["sleep_1t"]["particle_steps_per_s"],
+        "awake_particle_steps_per_s": runs["sleep_1t"]["awake_particle_steps_per_s"],
+        "wall_s_per_sim_s": runs["sleep_1t"]["wall_s_per_sim_s"],
+        "mean_awake": runs["sleep_1t"]["mean_awake"],
+        "two_thread_particle_steps_per_s": runs["sleep_2t"]["particle_steps_per_s"],
+        "two_thread_wall_s_per_sim_s": runs["sleep_2t"]["wall_s_per_sim_s"],
+        "all_awake_particle_steps_per_s": runs["awake_1t"]["particle_steps_per_s"],
+        "all_awake_wall_s_per_sim_s": runs["awake_1t"]["wall_s_per_sim_s"],
+        "runs": runs,
+        "split_s": split,
+        "repeats": a.repeats,
+        "duration_s": a.duration,
+        "machine": {"platform": platform.platform(), "processor": platform.processor(),
+                    "cpus": os.cpu_count(), "python": platform.python_version(),
+                    "numba": numba.__version__, "numpy": np.__version__},
+        "bed_build_s": bed.build_time_s,
+    }
+    if not a.no_baseline:
+        try:
+            base = pymunk_baseline(bed, a.baseline_duration, out["dt_s"])
+            out["pymunk_baseline"] = base
+            out["speedup_vs_pymunk"] = base["wall_s_per_sim_s"] / out["wall_s_per_sim_s"]
+            out["speedup_vs_pymunk_all_awake"] = (
+                base["wall_s_per_sim_s"] / out["all_awake_wall_s_per_sim_s"]
+            )
+            log(f"[bench] pymunk {base['wall_s_per_sim_s']:.1f} wall s per sim s")
+        except ImportError:
+            out["pymunk_baseline"] = None
+    if a.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k}: {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
