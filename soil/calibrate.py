@@ -233,9 +233,9 @@ def main(argv: list[str] | None = None) -> int:
         stresses = (100.0, 400.0) if a.quick else NORMAL_STRESSES_KPA
         out = direct_shear(p, seeds=tuple(range(a.seeds)), stresses=stresses, **kw)
     elif a.test == "ucs":
-        out = ucs(p, w=0.06, h=0.12, max_strain=0.01) if a.quick else ucs(p)
+        out = ucs(p, w=0.08, h=0.12, max_strain=0.01) if a.quick else ucs(p)
     else:
-        out = repose(p, w=0.06, h=0.1, settle_s=0.2) if a.quick else repose(p)
+        out = repose(p, w=0.08, h=0.1, settle_s=0.2) if a.quick else repose(p)
     out["wall_s"] = time.perf_counter() - t0
     out["quick"] = bool(a.quick)
     if a.json:

@@ -1,0 +1,46 @@
+"""The virtual laboratory commands: JSON structure (quick) and the calibration (slow)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+import soil
+from soil.calibrate import direct_shear
+
+
+def run_cmd(*args):
+    out = subprocess.run([sys.executable, "-m", "soil.calibrate", *args, "--json"],
+                         capture_output=True, text=True, check=True, timeout=600)
+    lines = [ln for ln in out.stdout.splitlines() if ln.strip()]
+    assert len(lines) == 1  # exactly one JSON object on stdout, progress on stderr
+    return json.loads(lines[0])
+
+
+def test_direct_shear_json_structure():
+    r = run_cmd("direct-shear", "--quick", "--seeds", "1")
+    for k in ("cohesion_kPa", "friction_angle_deg", "normal_stress_kPa", "peak_shear_kPa"):
+        assert k in r
+    assert len(r["normal_stress_kPa"]) == len(r["peak_shear_kPa"]) == 2
+    # the servo holds the platen near the set normal stresses (quick run: 25 %)
+    assert r["normal_stress_kPa"][0] == pytest.approx(100.0, rel=0.25)
+    assert r["normal_stress_kPa"][1] == pytest.approx(400.0, rel=0.25)
+    assert all(t > 0 for t in r["peak_shear_kPa"])
+
+
+def test_ucs_and_repose_json_structure():
+    u = run_cmd("ucs", "--quick")
+    assert {"peak_stress_kPa", "strain_at_peak"} <= set(u) and u["peak_stress_kPa"] >= 0
+    rp = run_cmd("repose", "--quick", "--params", "paper_table3")
+    assert "angle_deg" in rp and rp["params"] == "paper_table3"
+
+
+@pytest.mark.slow
+def test_calibrated_direct_shear_matches_paper():
+    r = direct_shear(soil.get_params("sandy_clay_loam"), seeds=tuple(range(6)))
+    # targets from the issue: cohesion within 15 % of 24.41 kPa, phi within 3 deg of 31.62
+    assert r["cohesion_kPa"] == pytest.approx(24.41, rel=0.15)
+    assert r["friction_angle_deg"] == pytest.approx(31.62, abs=3.0)
