@@ -327,8 +327,9 @@ class Linkage:
             (self.rocker, s0["D"], float(s0["theta3"]), float(dth3)),
         )
         for b, origin, ang, dang in specs:
-            b.position = tuple(a + origin)
+            # pymunk turns a body about its centre of gravity: set the angle first.
             b.angle = ang
+            b.position = tuple(a + origin)
             b.angular_velocity = omega1 * dang
         # Centre-of-gravity velocities from finite differences of their positions.
         for b, key_origin, key_angle in (
@@ -431,6 +432,23 @@ class Linkage:
         self._loads[name] = (self._world_to_rod(p), f, m)
         self._flatten_loads()
 
+    def set_body_loads(
+        self, name: str, points_local_m: np.ndarray, forces_N: np.ndarray, moments_Nm: np.ndarray
+    ) -> None:
+        """Like ``set_distributed_load`` with the points given in the rod body's own frame
+        (origin B, x along B->C, metres): the fast path for the soil coupling."""
+        p = np.asarray(points_local_m, dtype=float).reshape(-1, 2)
+        f = np.asarray(forces_N, dtype=float).reshape(-1, 2)
+        m = np.asarray(moments_Nm, dtype=float).reshape(-1)
+        if not (len(p) == len(f) == len(m)):
+            raise ValueError(
+                f"points_local_m, forces_N, moments_Nm have {len(p)}, {len(f)}, {len(m)} rows"
+            )
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
+            raise ValueError(f"body load {name!r} contains NaN or inf")
+        self._loads[name] = (p, f, m)
+        self._flatten_loads()
+
     def clear_loads(self, name: str | None = None) -> None:
         """Remove one held load by name, or all of them."""
         if name is None:
@@ -484,11 +502,12 @@ class Linkage:
         a = self.carriage.position
         th1 = self.crank.angle - self.carriage.angle
         bx, by, th2, th3 = geometry.solve_scalar(self.fourbar, th1)
+        # pymunk turns a body about its centre of gravity: set each angle before its position.
         self.crank.position = a
-        self.rod.position = (a[0] + bx, a[1] + by)
         self.rod.angle = th2 + 2.0 * math.pi * round((self.rod.angle - th2) / (2.0 * math.pi))
-        self.rocker.position = (a[0] + self._d_local[0], a[1] + self._d_local[1])
+        self.rod.position = (a[0] + bx, a[1] + by)
         self.rocker.angle = th3 + 2.0 * math.pi * round((self.rocker.angle - th3) / (2.0 * math.pi))
+        self.rocker.position = (a[0] + self._d_local[0], a[1] + self._d_local[1])
 
     def _set_joint_bias(self, h: float) -> None:
         """Joint drift correction: about ``JOINT_CORRECTION`` of the error per substep h."""

@@ -242,3 +242,17 @@ def test_error_message_names_value_and_range() -> None:
         Linkage(crank_length_mm=250)
     msg = str(err.value)
     assert "250" in msg and "100" in msg and "200" in msg
+
+
+@pytest.mark.parametrize("x0_m", [0.0, -0.26, 1.7])
+def test_fresh_linkage_is_assembled_and_at_rest(x0_m: float) -> None:
+    """Straight after construction every pin coincides and the first step from rest needs
+    only the gravity torque (no assembly transient)."""
+    link = Linkage(crank_length_mm=155, x0_m=x0_m)
+    for j in link._joints:
+        pa, pb = j.a.local_to_world(j.anchor_a), j.b.local_to_world(j.anchor_b)
+        assert math.dist(pa, pb) < 1e-9
+    link.step(1e-3)
+    ref = ReferenceMechanism(link)
+    # 1 %: a mechanism held still by the motor carries its weight only.
+    assert link.shaft_torque_Nm == pytest.approx(ref.torque(link.crank_angle_rad, 0.0), rel=1e-2)

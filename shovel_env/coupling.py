@@ -1,0 +1,355 @@
+"""Co-simulation of the shovel mechanism and the soil, with the time-step hierarchy explicit.
+
+One control step (``control_dt_s``, default 0.1 s: at 165 r/min a decision every 99 deg
+of crank, several per bite) is ``n_multibody`` multibody steps (``multibody_dt_s``, default
+1 ms: the knife tip moves at most ~9 mm per step at 165 r/min, about one particle radius);
+each multibody step runs ``n_dem`` DEM substeps of at most the soil's stable step. Both
+counts are derived from the three times and checked (``n_multibody`` must be a whole
+number), never stored separately.
+
+Per multibody step (explicit, staggered coupling, both ways):
+
+1. the machine's drive moves the actual speeds towards the set-points (first-order lag,
+   ``DriveResponse``) and the linkage takes them;
+2. the rod body's pose and velocity (which carries the shovel bar and the knife) go to
+   the DEM, which advances with the tool moving rigidly over the interval;
+3. the soil's force and moment on each tool segment are held on the rod body in pymunk
+   (at each segment's midpoint), and pymunk advances: the motor's torque, the bar's
+   bending and the links' motion all feel the soil.
+
+Two backends share the drive, the clock and the tillage bookkeeping:
+
+* :class:`DemBackend`: pymunk linkage + :class:`soil.SoilSim`.
+* :class:`RegressionBackend`: closed-form kinematics of the rigid mechanism at the actual
+  speeds and the paper's Eq. 13 / 14 for the loads (no DEM; the equations' own values,
+  negative ones included, applied while the knife is over the bin).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shovel_env import geometry, regression
+from shovel_env.linkage import Linkage
+
+#: Soil columns (along x) in which the tilled depth is tracked, m.
+COLUMN_WIDTH_M = 0.01
+#: A particle counts as loosened (tilled) once it has moved this many radii from its bed
+#: position or lost at least half of its bonds.
+LOOSE_DISPLACEMENT_RADII = 1.0
+LOOSE_BOND_DAMAGE = 0.5
+
+
+@dataclass(frozen=True)
+class TimeSteps:
+    """The three time steps of the co-simulation, s, and the counts derived from them."""
+
+    control_dt_s: float = 0.1
+    multibody_dt_s: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("control_dt_s", "multibody_dt_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} = {v!r} must be a positive finite time in s")
+        if self.multibody_dt_s > 2e-3:
+            raise ValueError(
+                f"multibody_dt_s = {self.multibody_dt_s!r} must be at most 2e-3 s (the knife "
+                f"would move more than a particle radius per step)"
+            )
+        n = self.control_dt_s / self.multibody_dt_s
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            raise ValueError(
+                f"control_dt_s = {self.control_dt_s!r} must be a whole multiple of "
+                f"multibody_dt_s = {self.multibody_dt_s!r}"
+            )
+
+    @property
+    def n_multibody(self) -> int:
+        """Multibody steps per control step."""
+        return int(round(self.control_dt_s / self.multibody_dt_s))
+
+    def n_dem(self, dem_dt_s: float) -> int:
+        """DEM substeps per multibody step for a DEM step of at most ``dem_dt_s``."""
+        return max(1, math.ceil(self.multibody_dt_s / dem_dt_s - 1e-9))
+
+
+@dataclass
+class DriveResponse:
+    """First-order lag of the machine's drives towards their set-points.
+
+    The walking drive (engine, clutch, chain to the wheels) and the shaft drive (engine
+    throttle and governor) do not change speed instantly; each actual speed follows
+    ``d v / d t = (v_set - v) / tau``. Defaults: ``tau_forward_s`` 0.5 s (the machine's
+    mass behind a small engine), ``tau_shaft_s`` 0.3 s (governor response).
+    """
+
+    tau_forward_s: float = 0.5
+    tau_shaft_s: float = 0.3
+    forward_mps: float = 0.0
+    shaft_rpm: float = 0.0
+
+    def advance(self, dt_s: float, forward_set: float, shaft_set: float) -> tuple[float, float]:
+        """Move the actual speeds over ``dt_s``; returns (forward m/s, shaft r/min)."""
+        af = 1.0 - math.exp(-dt_s / self.tau_forward_s) if self.tau_forward_s > 0 else 1.0
+        ash = 1.0 - math.exp(-dt_s / self.tau_shaft_s) if self.tau_shaft_s > 0 else 1.0
+        self.forward_mps += af * (forward_set - self.forward_mps)
+        self.shaft_rpm += ash * (shaft_set - self.shaft_rpm)
+        return self.forward_mps, self.shaft_rpm
+
+
+@dataclass
+class StepRecord:
+    """What happened during one control step (per multibody step arrays, SI units)."""
+
+    torque_Nm: np.ndarray
+    bending_Nm: np.ndarray
+    power_W: np.ndarray
+    forward_mps: float
+    shaft_rpm: float
+    x_m: float
+    sim_time_s: float
+    bonds_broken: int
+    columns_done: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    depth_done_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class _Tillage:
+    """Tilled depth per soil column along the bin, finalised once the knife has passed.
+
+    A column is final when the rearmost point the knife tip can reach (relative to the
+    crank shaft A, over a crank turn) has moved past it.
+    """
+
+    def __init__(self, bin_length_m: float, rear_reach_m: float) -> None:
+        self.n = int(math.ceil(bin_length_m / COLUMN_WIDTH_M))
+        self.depth_m = np.zeros(self.n)
+        self.rear_reach_m = rear_reach_m
+        self.n_done = 0
+
+    def finalise(self, x_shaft_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Mark the columns behind the knife's reach as done; returns (indices, depths)."""
+        limit = x_shaft_m - self.rear_reach_m
+        upto = int(np.clip(math.floor(limit / COLUMN_WIDTH_M), 0, self.n))
+        idx = np.arange(self.n_done, max(upto, self.n_done))
+        self.n_done = max(upto, self.n_done)
+        return idx, self.depth_m[idx].copy()
+
+
+class _Backend:
+    """Shared parts: geometry, drive, clock, tillage columns."""
+
+    def __init__(
+        self,
+        linkage_kwargs: dict,
+        steps: TimeSteps,
+        bin_length_m: float,
+        drive: DriveResponse,
+    ) -> None:
+        self.steps = steps
+        self.bin_length_m = float(bin_length_m)
+        self.drive = drive
+        self.linkage_kwargs = dict(linkage_kwargs)
+        self.link = Linkage(**linkage_kwargs)
+        fb = self.link.fourbar
+        th = np.linspace(0.0, 2 * np.pi, 1440, endpoint=False)
+        tip_rel = geometry.knife_point(fb, th, self.link.knife.tip_uv)
+        #: Extreme x reach of the knife tip relative to A over a crank turn, m.
+        self.tip_reach_m = (float(tip_rel[:, 0].min()), float(tip_rel[:, 0].max()))
+        self.tillage = _Tillage(self.bin_length_m, -self.tip_reach_m[0])
+
+    @property
+    def x_start_m(self) -> float:
+        """Initial position of A: the knife's foremost reach 50 mm before the bin's start."""
+        return -self.tip_reach_m[1] - 0.05
+
+    @property
+    def x_end_m(self) -> float:
+        """Position of A at which the whole bin is tilled (every column final)."""
+        return self.bin_length_m - self.tip_reach_m[0]
+
+
+class RegressionBackend(_Backend):
+    """Closed-form kinematics with the paper's regression loads (no soil particles).
+
+    Tilled depth is the knife tip's path envelope: the deepest point the tip reaches in
+    each column (the soil's own failure between bites is not modelled here; the DEM
+    backend measures it).
+    """
+
+    name = "regression"
+
+    def __init__(
+        self, linkage_kwargs: dict, steps: TimeSteps, bin_length_m: float, drive: DriveResponse
+    ) -> None:
+        super().__init__(linkage_kwargs, steps, bin_length_m, drive)
+        self.design = dict(
+            crank_length_mm=self.link.fourbar.l1 * 1e3,
+            shovel_length_mm=self.link.knife.length_m * 1e3,
+            shovel_shape=self.link.shovel_shape,
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the start of an episode."""
+        self.x_m = self.x_start_m
+        self.theta1 = float(self.link._theta0)
+        self.time_s = 0.0
+        self.tillage = _Tillage(self.bin_length_m, -self.tip_reach_m[0])
+        self.drive.forward_mps = 0.0
+        self.drive.shaft_rpm = 0.0
+
+    def tip_world(self) -> tuple[float, float]:
+        """Knife tip position in the world frame, m."""
+        link = self.link
+        bx, by, th2, _ = geometry.solve_scalar(link.fourbar, self.theta1)
+        u, v = link.knife.tip_uv
+        reach = link.fourbar.l2 + link.fourbar.l5 + u
+        c, s = math.cos(th2), math.sin(th2)
+        return (self.x_m + bx + reach * c + v * s, link.shaft_height_m + by + reach * s - v * c)
+
+    def control_step(self, forward_set: float, shaft_set: float) -> StepRecord:
+        """Advance one control step at the given set-points (m/s, r/min)."""
+        n = self.steps.n_multibody
+        dt = self.steps.multibody_dt_s
+        torque = np.zeros(n)
+        bending = np.zeros(n)
+        power = np.zeros(n)
+        col = self.tillage
+        for k in range(n):
+            v, rpm = self.drive.advance(dt, forward_set, shaft_set)
+            self.x_m += v * dt
+            w = rpm * 2 * math.pi / 60.0
+            self.theta1 += w * dt
+            self.time_s += dt
+            tx, ty = self.tip_world()
+            if 0.0 <= tx < self.bin_length_m and ty < 0.0:
+                i = int(tx / COLUMN_WIDTH_M)
+                col.depth_m[i] = max(col.depth_m[i], -ty)
+            if (
+                self.x_m + self.tip_reach_m[1] > 0.0
+                and self.x_m + self.tip_reach_m[0] < self.bin_length_m
+            ):
+                torque[k] = regression.peak_torque_Nm(v, rpm, **self.design)
+                bending[k] = regression.peak_bending_Nm(v, rpm, **self.design)
+                power[k] = torque[k] * w
+        idx, depth = col.finalise(self.x_m)
+        return StepRecord(
+            torque,
+            bending,
+            power,
+            self.drive.forward_mps,
+            self.drive.shaft_rpm,
+            self.x_m,
+            self.time_s,
+            0,
+            idx,
+            depth,
+        )
+
+
+class DemBackend(_Backend):
+    """The pymunk linkage coupled both ways to the bonded-particle soil."""
+
+    name = "dem"
+
+    def __init__(
+        self,
+        linkage_kwargs: dict,
+        steps: TimeSteps,
+        bin_length_m: float,
+        drive: DriveResponse,
+        soil_params: str = "sandy_clay_loam",
+        bin_depth_m: float = 0.2,
+        bed_seed: int = 0,
+        soil_threads: int | None = 1,
+    ) -> None:
+        import soil  # the DEM is only needed by this backend
+
+        super().__init__(linkage_kwargs, steps, bin_length_m, drive)
+        self._soil = soil
+        self.params = soil.get_params(soil_params)
+        self.bed = soil.build_bed(
+            self.params, length_m=bin_length_m, depth_m=bin_depth_m, seed=bed_seed
+        )
+        polys = self.link.tool_polylines_local()
+        bar, bar_w = polys["bar"]
+        knife, knife_w = polys["knife"]
+        # One contiguous polyline fixed in the rod frame: C -> gauge -> E -> knife -> tip,
+        # with a vertex at the gauge so every segment is wholly above or below it.
+        xg = self.link._gauge_x_local
+        pts = np.vstack([[bar[0], [xg, 0.0], bar[-1]], knife[1:]])
+        widths = np.concatenate([[bar_w[0], bar_w[0]], knife_w])
+        self.tool_points_local = pts
+        self.tool_mid_local = 0.5 * (pts[1:] + pts[:-1])
+        self.tool = soil.Tool(
+            points_local_m=pts, width_m=widths, thickness_m=self.link.knife.thickness_m
+        )
+        self.soil_threads = soil_threads
+        self.sim = None
+        self._variation = 0.0
+        self._rng = None
+
+    def reset(self, variation: float = 0.0, rng: np.random.Generator | None = None) -> None:
+        """Back to the start of an episode with a fresh bed (and a new variation field)."""
+        soil = self._soil
+        if self.sim is None or variation > 0.0 or self._variation > 0.0:
+            self.sim = soil.SoilSim(
+                self.bed, tools=[self.tool], variation=variation, rng=rng, threads=self.soil_threads
+            )
+        else:
+            self.sim.reset()
+        self._variation = variation
+        self.n_dem = self.steps.n_dem(self.sim.dt_s)
+        self.bed_xy = self.bed.positions_m.copy()
+        self.bed_r = self.bed.radii_m.copy()
+        self.drive.forward_mps = 0.0
+        self.drive.shaft_rpm = 0.0
+        self.link = Linkage(**self.linkage_kwargs, x0_m=self.x_start_m)
+        self.tillage = _Tillage(self.bin_length_m, -self.tip_reach_m[0])
+        self._bonds0 = self.sim.n_bonds_intact
+
+    def control_step(self, forward_set: float, shaft_set: float) -> StepRecord:
+        """Advance one control step at the given set-points (m/s, r/min)."""
+        n = self.steps.n_multibody
+        dt = self.steps.multibody_dt_s
+        link, sim = self.link, self.sim
+        torque = np.zeros(n)
+        bending = np.zeros(n)
+        power = np.zeros(n)
+        mids = self.tool_mid_local
+        for k in range(n):
+            v, rpm = self.drive.advance(dt, forward_set, shaft_set)
+            link.set_speeds(v, rpm)
+            pose, vel = link.rod_body_frame()
+            loads = sim.advance(dt, poses=pose[None, :], velocities=vel[None, :])
+            link.set_body_loads("soil", mids, loads.force_N[0], loads.moment_Nm[0])
+            link.step(dt)
+            torque[k] = link.shaft_torque_Nm
+            bending[k] = link.bending_moment_Nm
+            power[k] = link.shaft_power_W
+        self._update_tillage()
+        idx, depth = self.tillage.finalise(link.x_m)
+        broken = self._bonds0 - sim.n_bonds_intact
+        return StepRecord(
+            torque, bending, power, v, rpm, link.x_m, link.time_s, int(broken), idx, depth
+        )
+
+    def _update_tillage(self) -> None:
+        """Deepest loosened particle bottom per column (columns not yet final only)."""
+        sim = self.sim
+        xy = sim.positions_m
+        moved = np.hypot(*(xy - self.bed_xy).T) > LOOSE_DISPLACEMENT_RADII * self.bed_r
+        loose = moved | (sim.bond_damage >= LOOSE_BOND_DAMAGE)
+        if not loose.any():
+            return
+        # Depth reached by the loosening: the original (bed) position of the particle.
+        x0 = self.bed_xy[loose, 0]
+        d = -(self.bed_xy[loose, 1] - self.bed_r[loose])
+        ok = (x0 >= 0.0) & (x0 < self.bin_length_m)
+        i = (x0[ok] / COLUMN_WIDTH_M).astype(np.int64)
+        col = self.tillage
+        np.maximum.at(col.depth_m, np.minimum(i, col.n - 1), np.clip(d[ok], 0.0, None))
