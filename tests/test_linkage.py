@@ -252,7 +252,12 @@ def test_fresh_linkage_is_assembled_and_at_rest(x0_m: float) -> None:
     for j in link._joints:
         pa, pb = j.a.local_to_world(j.anchor_a), j.b.local_to_world(j.anchor_b)
         assert math.dist(pa, pb) < 1e-9
-    link.step(1e-3)
     ref = ReferenceMechanism(link)
-    # 1 %: a mechanism held still by the motor carries its weight only.
+    link.step(1e-3)
+    # 5 % on the very first step: pymunk's solver starts without warm-started impulses
+    # (an assembly error would show as hundreds of N m, the motor's limit).
+    assert link.shaft_torque_Nm == pytest.approx(ref.torque(link.crank_angle_rad, 0.0), rel=5e-2)
+    for _ in range(20):
+        link.step(1e-3)
+    # 1 %: once warm, a mechanism held still by the motor carries its weight only.
     assert link.shaft_torque_Nm == pytest.approx(ref.torque(link.crank_angle_rad, 0.0), rel=1e-2)
