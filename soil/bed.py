@@ -227,7 +227,7 @@ def deposit(
         bond_d0_m=np.hypot(*(pos[bonds[:, 1]] - pos[bonds[:, 0]]).T) if bonds.size else np.zeros(0),
         bond_dtheta0_rad=theta[bonds[:, 1]] - theta[bonds[:, 0]] if bonds.size else np.zeros(0),
         bond_shear_N=np.zeros(len(bonds)), pair_ij=sim.pair_ij[:npair].copy(),
-        pair_h=sim.pair_h[:npair].copy(), wall_h=sim.wall_h.copy(),
+        pair_h=sim.pair_h[:npair, : L.PH_R + 1].copy(), wall_h=sim.wall_h.copy(),
     )
     bed.build_time_s = time.perf_counter() - t0
     _log(verbose, f"[soil.bed] {len(pos)} particles, {len(bonds)} bonds, "

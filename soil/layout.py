@@ -15,9 +15,18 @@ NPF = 15
 AWAKE, QUIET, NB0, NBB = range(4)
 NPI = 4
 
-# bond property floats
-B_KN, B_KS, B_KB, B_CN, B_CS, B_CB, B_AREA, B_INER, B_RB, B_SIG, B_TAU, B_D0, B_TH0 = range(13)
-NBP = 13
+# pair floats (SoilSim.pair_h): the two contact histories (tangential spring displacement
+# (m), rolling spring moment (N m)), then per-pair constants of the soil-soil law computed
+# once when the pair enters the list (PC_RS == 0 marks "not computed yet"): r_i + r_j,
+# R*, r_i / (r_i + r_j), alpha sqrt(2 E* m*), alpha sqrt(8 G* m*), 4.5 E* mu_r^2 R*^2,
+# 2 eta_r sqrt(I_r 4.5 E* mu_r^2 R*^2) (see step.pair_constants).
+PH_T, PH_R, PC_RS, PC_RSTAR, PC_FI, PC_AN, PC_AT, PC_BR, PC_AR = range(9)
+NPH = 9
+
+# bond property floats (the last three derived: 1/A, R_B/I, r_i/(r_i + r_j))
+(B_KN, B_KS, B_KB, B_CN, B_CS, B_CB, B_AREA, B_INER, B_RB, B_SIG, B_TAU, B_D0, B_TH0,
+ B_IA, B_RBI, B_FI) = range(16)
+NBP = 16
 # bond state floats
 BF_N, BF_S, BF_M = range(3)
 NBF = 3

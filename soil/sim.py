@@ -159,6 +159,9 @@ class SoilSim:
             bp[:, L.B_RB] = rb
             bp[:, L.B_SIG] = p.bond_sigma_Pa * scale
             bp[:, L.B_TAU] = p.bond_tau_Pa * scale
+            bp[:, L.B_IA] = 1.0 / area
+            bp[:, L.B_RBI] = rb / iner
+            bp[:, L.B_FI] = r[i] / (r[i] + r[j])
             bp[:, L.B_D0] = bed.bond_d0_m
             bp[:, L.B_TH0] = bed.bond_dtheta0_rad
             np.add.at(Q[:, L.NB0], i, 1)
@@ -183,10 +186,10 @@ class SoilSim:
         # -- contacts, grid, counters
         cap = PAIRS_PER_PARTICLE * n + 16
         self.pair_ij = np.zeros((cap, 2), dtype=np.int64)
-        self.pair_h = np.zeros((cap, 2))
+        self.pair_h = np.zeros((cap, L.NPH))
         npt = bed.pair_ij.shape[0]
         self.pair_ij[:npt] = bed.pair_ij
-        self.pair_h[:npt] = bed.pair_h
+        self.pair_h[:npt, : L.PH_R + 1] = bed.pair_h
         self.new_ij = np.zeros_like(self.pair_ij)
         self.new_h = np.zeros_like(self.pair_h)
         self.wall_h = bed.wall_h.copy()

@@ -27,16 +27,16 @@ from .grid import bin_particles, build_pairs
 from .laws import hertz_mindlin
 from .layout import (
     AWAKE,
-    B_AREA,
     B_CB,
     B_CN,
     B_CS,
     B_D0,
-    B_INER,
+    B_FI,
+    B_IA,
     B_KB,
     B_KN,
     B_KS,
-    B_RB,
+    B_RBI,
     B_SIG,
     B_TAU,
     B_TH0,
@@ -100,6 +100,15 @@ from .layout import (
     P_WALL_F,
     P_WALL_L,
     P_WALL_R,
+    PC_AN,
+    PC_AR,
+    PC_AT,
+    PC_BR,
+    PC_FI,
+    PC_RS,
+    PC_RSTAR,
+    PH_R,
+    PH_T,
     QUIET,
     S_AX,
     S_AY,
@@ -171,12 +180,14 @@ def rebuild(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij,
     if k == -2:
         cnt[C_ERR] = ERR_CELL_CROWDED
         return
+    nh = pair_h.shape[1]
     for p in range(k):
         pair_ij[p, 0] = new_ij[p, 0]
         pair_ij[p, 1] = new_ij[p, 1]
-        pair_h[p, 0] = new_h[p, 0]
-        pair_h[p, 1] = new_h[p, 1]
+        for c in range(nh):
+            pair_h[p, c] = new_h[p, c]
     cnt[C_NPAIR] = k
+    pair_constants(P, pair_ij, pair_h, k, prm)
     cnt[C_NREBUILD] += 1
     cnt[C_REFRESH] = 1
 
@@ -213,62 +224,121 @@ def zero_forces(P, act_p, nact, gx, gy):
 
 
 @njit_serial
-def pair_forces(P, Q, pair_ij, pair_h, act_pair, nact, prm, dt):
-    """Hertz-Mindlin soil-soil contacts over the active pairs (scattered, serial)."""
+def pair_constants(P, pair_ij, pair_h, npair, prm):
+    """Per-pair constants of the soil-soil law for the pairs that lack them (PC_RS == 0).
+
+    With ``q = (R* delta)^(1/4)`` the damping coefficients of :func:`soil.laws.hertz_mindlin`
+    factor as ``alpha sqrt(S_n m*) = alpha sqrt(2 E* m*) q``, ``alpha sqrt(S_t m*) =
+    alpha sqrt(8 G* m*) q`` and ``2 eta_r sqrt(I_r k_r) = 2 eta_r sqrt(I_r 4.5 E* mu_r^2
+    R*^2) q``; the constant factors depend on the pair only, so they are computed once when
+    the pair enters the list and carried over with the contact histories.
+    """
     e_s = prm[P_E_SS]
     g_s = prm[P_G_SS]
-    mu = prm[P_MU_SS]
     mur = prm[P_MUR_SS]
     al = prm[P_AL_SS]
     eta = prm[P_ETA_R]
-    for k in range(nact):
-        p = act_pair[k]
+    for p in range(npair):
+        if pair_h[p, PC_RS] != 0.0:
+            continue
         i = pair_ij[p, 0]
         j = pair_ij[p, 1]
-        dx = P[j, X] - P[i, X]
-        dy = P[j, Y] - P[i, Y]
         ri = P[i, R]
         rj = P[j, R]
         rs = ri + rj
-        d2 = dx * dx + dy * dy
-        if d2 >= rs * rs:
-            pair_h[p, 0] = 0.0
-            pair_h[p, 1] = 0.0
-            continue
-        d = math.sqrt(d2)
-        nx = dx / d
-        ny = dy / d
-        tx = -ny
-        ty = nx
-        ai = d * ri / rs
-        aj = d - ai
-        dvx = P[j, VX] - P[i, VX]
-        dvy = P[j, VY] - P[i, VY]
-        wi = P[i, W]
-        wj = P[j, W]
-        vn = dvx * nx + dvy * ny
-        vt = dvx * tx + dvy * ty - wi * ai - wj * aj
         mi = P[i, M]
         mj = P[j, M]
         mstar = mi * mj / (mi + mj)
         rstar = ri * rj / rs
-        iri = 0.4 * mi * ri * ri + mi * ri * ri
-        irj = 0.4 * mj * rj * rj + mj * rj * rj
+        iri = 1.4 * mi * ri * ri
+        irj = 1.4 * mj * rj * rj
         iroll = iri * irj / (iri + irj)
-        fn, ft, mr, ht, hr = hertz_mindlin(
-            rs - d, vn, vt, wi - wj, vn, vt, wi - wj, dt, pair_h[p, 0], pair_h[p, 1],
-            e_s, g_s, rstar, mstar, iroll, mu, mur, al, eta,
-        )
-        pair_h[p, 0] = ht
-        pair_h[p, 1] = hr
-        fx = -fn * nx + ft * tx
-        fy = -fn * ny + ft * ty
-        P[i, FX] += fx
-        P[i, FY] += fy
-        P[j, FX] -= fx
-        P[j, FY] -= fy
-        P[i, TQ] += ai * ft + mr
-        P[j, TQ] += aj * ft - mr
+        br = 4.5 * e_s * mur * mur * rstar * rstar
+        pair_h[p, PC_RS] = rs
+        pair_h[p, PC_RSTAR] = rstar
+        pair_h[p, PC_FI] = ri / rs
+        pair_h[p, PC_AN] = al * math.sqrt(2.0 * e_s * mstar)
+        pair_h[p, PC_AT] = al * math.sqrt(8.0 * g_s * mstar)
+        pair_h[p, PC_BR] = br
+        pair_h[p, PC_AR] = 2.0 * eta * math.sqrt(iroll * br)
+
+
+@njit_serial
+def _pair_law(P, pair_h, p, i, j, e43, g8, mu, mur, dt):
+    """Soil-soil Hertz-Mindlin + EPSD law of pair p (the equations of soil.laws with the
+    per-pair constants of :func:`pair_constants`). Updates the histories and returns
+    ``(in_contact, fx, fy, tq_i, tq_j)``: the force on i and the torques on i and j."""
+    dx = P[j, X] - P[i, X]
+    dy = P[j, Y] - P[i, Y]
+    rs = pair_h[p, PC_RS]
+    d2 = dx * dx + dy * dy
+    if d2 >= rs * rs:
+        pair_h[p, PH_T] = 0.0
+        pair_h[p, PH_R] = 0.0
+        return False, 0.0, 0.0, 0.0, 0.0
+    d = math.sqrt(d2)
+    inv = 1.0 / d
+    nx = dx * inv
+    ny = dy * inv
+    ai = d * pair_h[p, PC_FI]
+    aj = d - ai
+    dvx = P[j, VX] - P[i, VX]
+    dvy = P[j, VY] - P[i, VY]
+    wi = P[i, W]
+    wj = P[j, W]
+    vn = dvx * nx + dvy * ny
+    vt = dvx * (-ny) + dvy * nx - wi * ai - wj * aj
+    w_rel = wi - wj
+    rstar = pair_h[p, PC_RSTAR]
+    delta = rs - d
+    sq = math.sqrt(rstar * delta)
+    q = math.sqrt(sq)
+    fn = e43 * sq * delta - pair_h[p, PC_AN] * q * vn
+    if fn < 0.0:
+        fn = 0.0
+    s_t = g8 * sq
+    ht = pair_h[p, PH_T] + vt * dt
+    ft = s_t * ht + pair_h[p, PC_AT] * q * vt
+    f_lim = mu * fn
+    if abs(ft) > f_lim:
+        ft = f_lim if ft > 0.0 else -f_lim
+        ht = ft / s_t if s_t > 0.0 else 0.0
+    mr = 0.0
+    hr = 0.0
+    if mur > 0.0:
+        hr = pair_h[p, PH_R] - pair_h[p, PC_BR] * sq * w_rel * dt
+        m_lim = mur * rstar * fn
+        if abs(hr) >= m_lim:
+            hr = m_lim if hr > 0.0 else -m_lim
+            mr = hr
+        else:
+            mr = hr - pair_h[p, PC_AR] * q * w_rel
+    pair_h[p, PH_T] = ht
+    pair_h[p, PH_R] = hr
+    fx = -fn * nx - ft * ny
+    fy = -fn * ny + ft * nx
+    return True, fx, fy, ai * ft + mr, aj * ft - mr
+
+
+@njit_serial
+def pair_forces(P, Q, pair_ij, pair_h, act_pair, nact, prm, dt):
+    """Hertz-Mindlin soil-soil contacts over the active pairs (scattered, serial)."""
+    e43 = (4.0 / 3.0) * prm[P_E_SS]
+    g8 = 8.0 * prm[P_G_SS]
+    mu = prm[P_MU_SS]
+    mur = prm[P_MUR_SS]
+    for k in range(nact):
+        p = act_pair[k]
+        i = pair_ij[p, 0]
+        j = pair_ij[p, 1]
+        hit, fx, fy, ti, tj = _pair_law(P, pair_h, p, i, j, e43, g8, mu, mur, dt)
+        if hit:
+            P[i, FX] += fx
+            P[i, FY] += fy
+            P[j, FX] -= fx
+            P[j, FY] -= fy
+            P[i, TQ] += ti
+            P[j, TQ] += tj
 
 
 @njit_serial
@@ -283,13 +353,12 @@ def bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, nact, dt, cnt)
         dx = P[j, X] - P[i, X]
         dy = P[j, Y] - P[i, Y]
         d = math.sqrt(dx * dx + dy * dy)
-        nx = dx / d
-        ny = dy / d
+        inv = 1.0 / d
+        nx = dx * inv
+        ny = dy * inv
         tx = -ny
         ty = nx
-        ri = P[i, R]
-        rj = P[j, R]
-        ai = d * ri / (ri + rj)
+        ai = d * bond_p[b, B_FI]
         aj = d - ai
         dvx = P[j, VX] - P[i, VX]
         dvy = P[j, VY] - P[i, VY]
@@ -300,9 +369,8 @@ def bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, nact, dt, cnt)
         fn_el = bond_p[b, B_KN] * (d - bond_p[b, B_D0])
         fs_el = bond_f[b, BF_S] + bond_p[b, B_KS] * vt * dt
         m_el = bond_p[b, B_KB] * ((P[j, TH] - P[i, TH]) - bond_p[b, B_TH0])
-        area = bond_p[b, B_AREA]
-        sigma = fn_el / area + abs(m_el) * bond_p[b, B_RB] / bond_p[b, B_INER]
-        tau = abs(fs_el) / area
+        sigma = fn_el * bond_p[b, B_IA] + abs(m_el) * bond_p[b, B_RBI]
+        tau = abs(fs_el) * bond_p[b, B_IA]
         if sigma >= bond_p[b, B_SIG] or tau >= bond_p[b, B_TAU]:
             if sigma >= bond_p[b, B_SIG]:
                 bond_st[b] = BOND_TENSION
