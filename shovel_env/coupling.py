@@ -35,6 +35,11 @@ import numpy as np
 from shovel_env import geometry, regression
 from shovel_env.linkage import Linkage
 
+#: Bin walls that act on the soil. The start of the bin is a free face: the knife sweeps
+#: soil backwards at the bottom of each bite, and against a rigid wall behind the first
+#: bites it would compact and jam (the motor's torque limit was reached in a test run);
+#: in a field the first bites throw soil back onto open ground.
+SOIL_WALLS = ("floor", "right")
 #: Soil columns (along x) in which the tilled depth is tracked, m.
 COLUMN_WIDTH_M = 0.01
 #: A particle counts as loosened (tilled) once it has moved this many radii from its bed
@@ -270,7 +275,6 @@ class DemBackend(_Backend):
         import soil  # the DEM is only needed by this backend
 
         super().__init__(linkage_kwargs, steps, bin_length_m, drive)
-        self._soil = soil
         self.params = soil.get_params(soil_params)
         self.bed = soil.build_bed(
             self.params, length_m=bin_length_m, depth_m=bin_depth_m, seed=bed_seed
@@ -295,7 +299,7 @@ class DemBackend(_Backend):
 
     def reset(self, variation: float = 0.0, rng: np.random.Generator | None = None) -> None:
         """Back to the start of an episode with a fresh bed (and a new variation field)."""
-        soil = self._soil
+        import soil
         if self.sim is None or variation > 0.0 or self._variation > 0.0:
             self.sim = soil.SoilSim(
                 self.bed, tools=[self.tool], variation=variation, rng=rng, threads=self.soil_threads

@@ -1,0 +1,421 @@
+"""ShovelSoil-v0: the Gymnasium and SB3 contracts, determinism, the coupling's physics."""
+
+from __future__ import annotations
+
+import math
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import shovel_env  # noqa: F401  (registers the id)
+from shovel_env import geometry
+from shovel_env.coupling import DemBackend, DriveResponse, TimeSteps
+from shovel_env.env import REWARD_TERMS
+from shovel_env.linkage import Linkage
+
+SHORT_DEM = dict(backend="dem", bin_length_m=0.6)
+REG = dict(backend="regression")
+INFO_KEYS = {
+    "shaft_torque_Nm",
+    "shaft_torque_peak_Nm",
+    "bending_moment_Nm",
+    "bending_moment_peak_Nm",
+    "forward_speed_mps",
+    "shaft_speed_rpm",
+    "depth_mm",
+    "pitch_mm",
+    "power_W",
+    "x_m",
+    "sim_time_s",
+    "bonds_broken",
+    "untilled_area_m2",
+    "action_clipped",
+} | {f"reward_{k}" for k in REWARD_TERMS}
+
+
+def _constant(env: gym.Env, forward: float, shaft: float) -> np.ndarray:
+    return env.unwrapped.setpoints_to_action(forward, shaft)
+
+
+@pytest.mark.parametrize("kwargs", [REG, SHORT_DEM], ids=["regression", "dem"])
+def test_gymnasium_check_env_no_warning(kwargs: dict) -> None:
+    env = gym.make("ShovelSoil-v0", **kwargs)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    assert [str(w.message) for w in caught] == []
+    env.close()
+    env.close()  # twice must work
+
+
+@pytest.mark.parametrize("kwargs", [REG, SHORT_DEM], ids=["regression", "dem"])
+def test_sb3_check_env_no_warning(kwargs: dict) -> None:
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = gym.make("ShovelSoil-v0", **kwargs)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check(env, warn=True)
+    assert [str(w.message) for w in caught] == []
+
+
+def test_make_vec_async_and_subproc() -> None:
+    venv = gym.make_vec(
+        "shovel_env:ShovelSoil-v0",
+        num_envs=2,
+        vectorization_mode="async",
+        vector_kwargs={"context": "spawn"},
+        **REG,
+    )
+    obs, _ = venv.reset(seed=[1, 2])
+    for _ in range(3):
+        obs, rew, term, trunc, _ = venv.step(venv.action_space.sample())
+    assert obs.shape == (2, 12) and rew.shape == (2,)
+    venv.close()
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    sb = make_vec_env(
+        "shovel_env:ShovelSoil-v0",
+        n_envs=2,
+        vec_env_cls=SubprocVecEnv,
+        env_kwargs=REG,
+        vec_env_kwargs={"start_method": "spawn"},
+        seed=3,
+    )
+    sb.reset()
+    obs, rew, done, infos = sb.step(np.zeros((2, 2), dtype=np.float32))
+    assert obs.shape == (2, 12) and len(infos) == 2
+    sb.close()
+
+
+def test_dem_async_vector_env_runs() -> None:
+    venv = gym.make_vec(
+        "shovel_env:ShovelSoil-v0",
+        num_envs=2,
+        vectorization_mode="async",
+        vector_kwargs={"context": "spawn"},
+        **SHORT_DEM,
+    )
+    venv.reset(seed=[0, 1])
+    obs, *_ = venv.step(np.zeros((2, 2), dtype=np.float32))
+    assert np.all(np.isfinite(obs))
+    venv.close()
+
+
+def _rollout(env: gym.Env, seed: int, n: int, actions: np.ndarray) -> list:
+    out = []
+    obs, info = env.reset(seed=seed)
+    out.append((obs, 0.0, info))
+    for k in range(n):
+        obs, r, term, trunc, info = env.step(actions[k])
+        out.append((obs, r, info))
+        if term or trunc:
+            break
+    return out
+
+
+@pytest.mark.parametrize(
+    "kwargs, n", [(REG, 50), (dict(SHORT_DEM, soil_variation=0.3), 14)], ids=["regression", "dem"]
+)
+def test_same_seed_same_episode(kwargs: dict, n: int) -> None:
+    actions = np.random.default_rng(7).uniform(-1, 1, size=(n, 2)).astype(np.float32)
+    actions[:, 0] = np.maximum(actions[:, 0], 0.5)  # get to the soil within the steps
+    a = _rollout(gym.make("ShovelSoil-v0", **kwargs), 11, n, actions)
+    b = _rollout(gym.make("ShovelSoil-v0", **kwargs), 11, n, actions)
+    assert len(a) == len(b)
+    for (oa, ra, ia), (ob, rb, ib) in zip(a, b, strict=True):
+        np.testing.assert_array_equal(oa, ob)
+        assert ra == rb
+        assert ia == ib
+
+
+def test_different_seeds_differ_with_soil_variation() -> None:
+    n = 14
+    actions = np.tile(np.array([1.0, 0.5], dtype=np.float32), (n, 1))
+    kw = dict(SHORT_DEM, soil_variation=0.3)
+    a = _rollout(gym.make("ShovelSoil-v0", **kw), 1, n, actions)
+    b = _rollout(gym.make("ShovelSoil-v0", **kw), 2, n, actions)
+    assert a[-1][2]["bonds_broken"] > 0, "the knife must have cut soil within the steps"
+    assert any(
+        ia["shaft_torque_Nm"] != ib["shaft_torque_Nm"]
+        for (_, _, ia), (_, _, ib) in zip(a, b, strict=True)
+    )
+
+
+@pytest.mark.parametrize("kwargs", [REG, SHORT_DEM], ids=["regression", "dem"])
+def test_pickle_round_trip(kwargs: dict) -> None:
+    """A pickled env (mid-episode) is a working env: reset with the same seed, it replays
+    the original's episode exactly (as Gymnasium's own env tests check)."""
+    env = gym.make("ShovelSoil-v0", **kwargs)
+    env.reset(seed=5)
+    act = _constant(env, 0.45, 140)
+    for _ in range(6):
+        env.step(act)
+    clone = pickle.loads(pickle.dumps(env))
+    o1, i1 = env.reset(seed=9)
+    o2, i2 = clone.reset(seed=9)
+    np.testing.assert_array_equal(o1, o2)
+    for _ in range(8):
+        o1, r1, *_, i1 = env.step(act)
+        o2, r2, *_, i2 = clone.step(act)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2 and i1 == i2
+
+
+def test_pickle_mid_episode_continues_exactly_regression() -> None:
+    """The regression backend's whole state pickles; the DEM backend's pymunk space does
+    not carry its solver's warm-start impulses through pickle, so only the regression
+    backend continues bit for bit mid-episode."""
+    env = gym.make("ShovelSoil-v0", **REG)
+    env.reset(seed=5)
+    act = _constant(env, 0.45, 140)
+    for _ in range(30):
+        env.step(act)
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(5):
+        o1, r1, *_, i1 = env.step(act)
+        o2, r2, *_, i2 = clone.step(act)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2 and i1 == i2
+
+
+@pytest.mark.parametrize("kwargs", [REG, SHORT_DEM], ids=["regression", "dem"])
+def test_reward_terms_sum_and_info_is_stable(kwargs: dict) -> None:
+    env = gym.make("ShovelSoil-v0", **kwargs)
+    _, info = env.reset(seed=0)
+    assert set(info) == INFO_KEYS
+    types = {k: type(v) for k, v in info.items()}
+    for k in range(12):
+        _, r, term, trunc, info = env.step(_constant(env, 0.45, 140 - 5 * k))
+        assert isinstance(r, float) and isinstance(term, bool) and isinstance(trunc, bool)
+        assert set(info) == INFO_KEYS
+        assert {k: type(v) for k, v in info.items()} == types
+        assert r == pytest.approx(sum(info[f"reward_{t}"] for t in REWARD_TERMS), abs=1e-12)
+
+
+def test_regression_loads_are_the_equations_own() -> None:
+    from shovel_env.regression import peak_bending_Nm, peak_torque_Nm
+
+    env = gym.make("ShovelSoil-v0", **REG)
+    env.reset(seed=0)
+    info = {}
+    for _ in range(40):  # long enough for the lagged speeds to settle and reach the bin
+        *_, info = env.step(_constant(env, 0.45, 140))
+    design = dict(crank_length_mm=155, shovel_length_mm=185, shovel_shape="pointed_straight")
+    v, n = info["forward_speed_mps"], info["shaft_speed_rpm"]
+    assert info["shaft_torque_peak_Nm"] == pytest.approx(peak_torque_Nm(v, n, **design))
+    assert info["bending_moment_peak_Nm"] == pytest.approx(peak_bending_Nm(v, n, **design))
+    assert info["shaft_torque_peak_Nm"] < 0.0  # the paper's optimum extrapolates below zero
+    assert info["pitch_mm"] == pytest.approx(v * 60.0 / n * 1e3, rel=1e-12)
+    # 0.2 mm: after 4 s the 0.5 s forward-speed lag is within 0.03 % of its set-point.
+    assert info["pitch_mm"] == pytest.approx(192.9, abs=0.2)
+
+
+def test_bad_actions() -> None:
+    env = gym.make("ShovelSoil-v0", **REG)
+    env.reset(seed=0)
+    for bad in ([np.nan, 0.0], [0.0, np.inf], [0.0], [[0.0, 0.0]]):
+        with pytest.raises(ValueError, match="action"):
+            env.step(np.array(bad, dtype=np.float32))
+    *_, info = env.step(np.array([1.5, -3.0], dtype=np.float32))
+    assert info["action_clipped"] == 2
+    *_, info = env.step(np.array([0.2, -0.3], dtype=np.float32))
+    assert info["action_clipped"] == 0
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        (dict(backend="fem"), "backend"),
+        (dict(shovel_shape="round"), "shovel_shape"),
+        (dict(forward_speed_range_mps=(0.05, 0.45)), "forward_speed_range_mps"),
+        (dict(shaft_speed_range_rpm=(65, 200)), "shaft_speed_range_rpm"),
+        (dict(crank_length_mm=300), "crank_length_mm"),
+        (dict(control_dt_s=0.1005), "control_dt_s"),
+    ],
+)
+def test_bad_kwargs(kwargs: dict, fragment: str) -> None:
+    with pytest.raises(ValueError, match=fragment):
+        gym.make("ShovelSoil-v0", **{"backend": "regression", **kwargs})
+
+
+def test_action_mapping_and_time_steps() -> None:
+    env = gym.make("ShovelSoil-v0", backend="regression", shaft_speed_range_rpm=(65, 140))
+    u = env.unwrapped
+    assert u.action_to_setpoints(np.array([-1.0, -1.0])) == pytest.approx((0.1, 65.0))
+    assert u.action_to_setpoints(np.array([1.0, 1.0])) == pytest.approx((0.45, 140.0))
+    assert u.action_to_setpoints(u.setpoints_to_action(0.3, 100.0)) == pytest.approx((0.3, 100.0))
+    steps = TimeSteps(control_dt_s=0.1, multibody_dt_s=1e-3)
+    assert steps.n_multibody == 100
+    assert steps.n_dem(3.08e-5) == 33
+
+
+def test_drive_response_is_a_first_order_lag() -> None:
+    d = DriveResponse(tau_forward_s=0.5, tau_shaft_s=0.3)
+    for _ in range(500):  # 0.5 s in 1 ms steps
+        d.advance(1e-3, 0.4, 100.0)
+    # After one time constant a first-order lag has covered 1 - 1/e of the step.
+    assert d.forward_mps == pytest.approx(0.4 * (1 - math.exp(-1.0)), rel=1e-9)
+    assert d.shaft_rpm == pytest.approx(100.0 * (1 - math.exp(-0.5 / 0.3)), rel=1e-9)
+
+
+class _NoSoil:
+    """A soil stand-in that exerts nothing; read-outs come from the real, untouched bed."""
+
+    def __init__(self, real, nseg: int) -> None:
+        self.real = real
+        self.nseg = nseg
+
+    def __getattr__(self, name: str):
+        return getattr(self.real, name)
+
+    def advance(self, duration_s, poses, velocities):
+        from soil import Loads
+
+        return Loads(
+            np.zeros((1, self.nseg, 2)),
+            np.zeros((1, self.nseg)),
+            np.zeros((1, 2)),
+            np.zeros(1),
+            duration_s,
+            1,
+        )
+
+
+class _RigidFloor(_NoSoil):
+    """A rigid obstacle: a stiff penalty floor at y_floor pushing up on segment midpoints.
+
+    Records the force it put on each segment so the test can predict the reactions."""
+
+    def __init__(
+        self, real, nseg: int, mids_local: np.ndarray, y_floor: float, k_N_m: float
+    ) -> None:
+        super().__init__(real, nseg)
+        self.mids, self.y, self.k = mids_local, y_floor, k_N_m
+        self.last = np.zeros((nseg, 2))
+
+    def advance(self, duration_s, poses, velocities):
+        from soil import Loads
+
+        x, y, th = poses[0]
+        c, s = math.cos(th), math.sin(th)
+        wy = y + s * self.mids[:, 0] + c * self.mids[:, 1]
+        f = np.zeros((self.nseg, 2))
+        f[:, 1] = self.k * np.clip(self.y - wy, 0.0, None)
+        self.last = f
+        return Loads(f[None], np.zeros((1, self.nseg)), f.sum(0)[None], np.zeros(1), duration_s, 1)
+
+
+def _dem_backend_pair():
+    steps = TimeSteps()
+    kw = dict(crank_length_mm=155, shovel_length_mm=185, shovel_shape="straight_straight")
+    pair = []
+    for _ in range(2):
+        be = DemBackend(kw, steps, 0.6, DriveResponse(), bed_seed=0)
+        be.reset()
+        pair.append(be)
+    return pair
+
+
+def test_coupling_without_soil_gives_the_linkage_own_torque() -> None:
+    """With the soil removed, the coupled shaft torque is the linkage's own (inertia and
+    gravity), step for step identical to a bare Linkage driven at the same speeds."""
+    (be, _) = _dem_backend_pair()
+    be.sim = _NoSoil(be.sim, len(be.tool_mid_local))
+    bare = Linkage(
+        crank_length_mm=155,
+        shovel_length_mm=185,
+        shovel_shape="straight_straight",
+        x0_m=be.x_start_m,
+    )
+    drive = DriveResponse()
+    rec = be.control_step(0.45, 140.0)
+    for k in range(len(rec.torque_Nm)):
+        bare.set_speeds(*drive.advance(1e-3, 0.45, 140.0))
+        bare.step(1e-3)
+        assert rec.torque_Nm[k] == bare.shaft_torque_Nm
+        assert rec.bending_Nm[k] == bare.bending_moment_Nm
+
+
+def _rod_point_jacobian(link: Linkage, theta1: float, local: np.ndarray, h: float = 1e-6):
+    def world(t: float) -> np.ndarray:
+        s = geometry.solve(link.fourbar, t)
+        c, sn = math.cos(float(s["theta2"])), math.sin(float(s["theta2"]))
+        return s["B"] + np.array([c * local[0] - sn * local[1], sn * local[0] + c * local[1]])
+
+    return (world(theta1 + h) - world(theta1 - h)) / (2 * h)
+
+
+def test_rigid_obstacle_reaction_in_torque_and_bending() -> None:
+    """A rigid floor 60 mm down pushes up on the knife; the torque and bending differ from
+    the soil-free run by the virtual-work predictions -sum J_i^T F_i and
+    sum (mid_i - gauge) x F_i, with their signs."""
+    free, hit = _dem_backend_pair()
+    free.sim = _NoSoil(free.sim, len(free.tool_mid_local))
+    floor = _RigidFloor(hit.sim, len(hit.tool_mid_local), hit.tool_mid_local, -0.06, 2e5)
+    hit.sim = floor
+    link_f, link_h = free.link, hit.link
+    n_checked = 0
+    for _ in range(6000):
+        for be in (free, hit):
+            v, rpm = be.drive.advance(1e-3, 0.1, 20.0)  # slow: quasi-static
+            be.link.set_speeds(v, rpm)
+        pose, vel = link_h.rod_body_frame()
+        loads = floor.advance(1e-3, pose[None], vel[None])
+        link_h.set_body_loads("soil", hit.tool_mid_local, loads.force_N[0], loads.moment_Nm[0])
+        th_mid = link_h.crank_angle_rad
+        link_f.step(1e-3)
+        link_h.step(1e-3)
+        th_mid = 0.5 * (th_mid + link_h.crank_angle_rad)
+        f = floor.last
+        if np.abs(f).sum() < 50.0:
+            continue
+        dt_expected = -sum(
+            float(_rod_point_jacobian(link_h, th_mid, m) @ fi)
+            for m, fi in zip(hit.tool_mid_local, f, strict=True)
+        )
+        g = link_h._gauge_x_local
+        dm_expected = 0.0
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        for m, fi in zip(hit.tool_mid_local, f, strict=True):
+            if m[0] > g:
+                arm = np.array([c * (m[0] - g) - s * m[1], s * (m[0] - g) + c * m[1]])
+                dm_expected += arm[0] * fi[1] - arm[1] * fi[0]
+        # 3 %: the floor force is held over the 1 ms step while the knife moves into the
+        # stiff floor, and the Jacobian is taken at the mid-step angle.
+        assert link_h.shaft_torque_Nm - link_f.shaft_torque_Nm == pytest.approx(
+            dt_expected, rel=0.03, abs=0.5
+        )
+        assert link_h.bending_moment_Nm - link_f.bending_moment_Nm == pytest.approx(
+            dm_expected, rel=0.03, abs=0.5
+        )
+        n_checked += 1
+        if n_checked > 40:
+            break
+    assert n_checked > 20, "the knife must have met the floor"
+
+
+@pytest.mark.slow
+def test_constant_optimum_episode_tills_the_bin() -> None:
+    """0.45 m/s and 140 r/min over the default 3.5 m bin: report depth and pitch (the
+    paper's Table 4: 102.66 mm, 193.5 mm)."""
+    env = gym.make("ShovelSoil-v0", soil_variation=0.0)
+    env.reset(seed=0)
+    depths, pitches = [], []
+    act = _constant(env, 0.45, 140)
+    while True:
+        _, _, term, trunc, info = env.step(act)
+        if info["depth_mm"] > 0:
+            depths.append(info["depth_mm"])
+        pitches.append(info["pitch_mm"])
+        if term or trunc:
+            break
+    assert term, "the bin must be finished before the time limit"
+    print(f"depth {np.mean(depths):.1f} mm (paper 102.66), pitch {pitches[-1]:.1f} mm (193.5)")
+    assert pitches[-1] == pytest.approx(192.9, abs=0.2)
+    assert np.mean(depths) > 90.0
