@@ -104,8 +104,8 @@ def profile_split(bed, duration_s: float) -> dict:
     pc = time.perf_counter_ns
 
     def reb():
-        rebuild(P, n, prm, sim.cell_start, sim.cell_list, sim.cell_idx, sim.pair_ij,
-                sim.pair_h, sim.new_ij, sim.new_h, cnt)
+        rebuild(P, Q, n, prm, sim.cell_start, sim.cell_list, sim.cell_idx, sim.pair_ij,
+                sim.pair_h, sim.new_ij, sim.new_h, sim.tmp_ij, sim.row, cnt)
 
     def refresh():
         refresh_active(n, Q, sim.pair_ij, sim.bond_ij, sim.bond_st, sim.act_p, sim.act_pair,
@@ -120,7 +120,7 @@ def profile_split(bed, duration_s: float) -> dict:
         h = STEP_S / nsub
         for s in range(nsub):
             t = pc()
-            need = kick_drift(P, sim.act_p, cnt[L.C_NACT_P], h, half_skin2)
+            need = kick_drift(P, Q, sim.act_p, cnt[L.C_NACT_P], h, half_skin2)
             tot["integration"] += pc() - t
             calls["integration"] += 1
             if need or cnt[L.C_REFRESH]:

@@ -11,9 +11,10 @@ NPF = 15
 # springs and dashpots both use them. (Dashpots on a predicted full-step velocity were
 # tried: second-order damping, but the stable step of a damped spring fell by 20-40 %.)
 
-# particle ints
-AWAKE, QUIET, NB0, NBB = range(4)
-NPI = 4
+# particle ints; MOVED: the particle was integrated (so may have moved) since the last
+# neighbour-list rebuild (see grid.build_pairs_moved)
+AWAKE, QUIET, NB0, NBB, MOVED = range(5)
+NPI = 5
 
 # pair floats (SoilSim.pair_h): the two contact histories (tangential spring displacement
 # (m), rolling spring moment (N m)), then per-pair constants of the soil-soil law computed
@@ -32,6 +33,8 @@ BF_N, BF_S, BF_M = range(3)
 NBF = 3
 # bond status
 BOND_INTACT, BOND_TENSION, BOND_SHEAR = 0, 1, 2
+# transient status inside a parallel substep: broken, not yet counted (offset + mode)
+BOND_JUST_OFFSET = 10
 
 # tool segment floats: local end points, half thickness
 S_AX, S_AY, S_BX, S_BY, S_HALF = range(5)

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
+from . import _jit
 from . import layout as L
 from ._jit import set_threads
 from .grid import grid_params
@@ -92,29 +94,14 @@ class SoilSim:
         n = bed.n_particles
         self.n = n
         pos = bed.positions_m
-        # -- soil variation along x at each bond's midpoint
         nb = bed.bond_ij.shape[0]
-        if variation > 0.0:
-            if rng is None:
-                raise ValueError("rng=None: a Generator or int seed is required when variation > 0")
-            gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-            xm = 0.5 * (pos[bed.bond_ij[:, 0], 0] + pos[bed.bond_ij[:, 1], 0])
-            scale = variation_field(xm, variation, gen)
-        else:
-            scale = np.ones(nb)
-        s_max = float(scale.max()) if nb else 1.0
-        self.dt_max_s = p.stable_dt_s(max(s_max, 1.0))
-        if dt_s is None:
-            dt_s = self.dt_max_s
-        if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
+        self._dt_auto = dt_s is None
+        if not (dt_s is None or (isinstance(dt_s, (int, float)) and math.isfinite(dt_s)
+                                 and dt_s > 0)):
             raise ValueError(f"dt_s={dt_s!r} must be a finite number > 0")
-        if dt_s > self.dt_max_s * (1.0 + 1e-12):
-            raise ValueError(
-                f"dt_s={dt_s!r} is above the stable time step {self.dt_max_s:.6g} s "
-                "(range (0, stable]); see SoilParams.stable_dt_s"
-            )
-        self.dt_s = float(dt_s)
-        self.bond_scale = scale
+        self._dt_requested = dt_s
+        # -- soil variation along x at each bond's midpoint
+        scale = self._variation_scale(variation, rng)
 
         # -- particles
         r = bed.radii_m.astype(np.float64)
@@ -135,6 +122,7 @@ class SoilSim:
         # with sleeping on, a bed at rest starts asleep; the tools wake what they approach
         at_rest = not np.any(bed.velocities_m_s) and not np.any(bed.omega_rad_s)
         Q[:, L.AWAKE] = 0 if (sleep and at_rest) else 1
+        Q[:, L.MOVED] = 1  # the first build searches from every particle
         self.P, self.Q = P, Q
 
         # -- bonds
@@ -147,18 +135,12 @@ class SoilSim:
             iner = math.pi * rb**4 / 4.0
             mstar = m[i] * m[j] / (m[i] + m[j])
             istar = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
-            bp[:, L.B_KN] = p.bond_kn_Pa_m * area * scale
-            bp[:, L.B_KS] = p.bond_ks_Pa_m * area * scale
-            bp[:, L.B_KB] = p.bond_kn_Pa_m * iner * scale
-            z = p.bond_damping
-            bp[:, L.B_CN] = 2.0 * z * np.sqrt(bp[:, L.B_KN] * mstar)
-            bp[:, L.B_CS] = 2.0 * z * np.sqrt(bp[:, L.B_KS] * mstar)
-            bp[:, L.B_CB] = 2.0 * z * np.sqrt(bp[:, L.B_KB] * istar)
+            self._bond_k0 = np.column_stack(
+                [p.bond_kn_Pa_m * area, p.bond_ks_Pa_m * area, p.bond_kn_Pa_m * iner])
+            self._bond_mstar, self._bond_istar = mstar, istar
             bp[:, L.B_AREA] = area
             bp[:, L.B_INER] = iner
             bp[:, L.B_RB] = rb
-            bp[:, L.B_SIG] = p.bond_sigma_Pa * scale
-            bp[:, L.B_TAU] = p.bond_tau_Pa * scale
             bp[:, L.B_IA] = 1.0 / area
             bp[:, L.B_RBI] = rb / iner
             bp[:, L.B_FI] = r[i] / (r[i] + r[j])
@@ -166,8 +148,12 @@ class SoilSim:
             bp[:, L.B_TH0] = bed.bond_dtheta0_rad
             np.add.at(Q[:, L.NB0], i, 1)
             np.add.at(Q[:, L.NB0], j, 1)
+        else:
+            self._bond_k0 = np.zeros((0, 3))
+            self._bond_mstar = self._bond_istar = np.zeros(0)
         self.bond_ij = bij
         self.bond_p = bp
+        self._apply_scale(scale)
         self.bond_f = np.zeros((nb, L.NBF))
         self.bond_f[:, L.BF_S] = bed.bond_shear_N if nb else 0.0
         self.bond_st = np.zeros(nb, dtype=np.int64)
@@ -192,6 +178,9 @@ class SoilSim:
         self.pair_h[:npt, : L.PH_R + 1] = bed.pair_h
         self.new_ij = np.zeros_like(self.pair_ij)
         self.new_h = np.zeros_like(self.pair_h)
+        self.tmp_ij = np.zeros_like(self.pair_ij)
+        self.row = np.zeros(n + 1, dtype=np.int64)
+        self._buf = np.zeros((0, n, 3))  # per-thread force buffers of the parallel kernel
         self.wall_h = bed.wall_h.copy()
         r_max = float(r.max()) if n else p.radius_m
         skin = SKIN_FRACTION * p.radius_m
@@ -237,12 +226,56 @@ class SoilSim:
         self.cnt = np.zeros(L.NCNT, dtype=np.int64)
         self.cnt[L.C_NPAIR] = npt
         self.time_s = 0.0
-        rebuild(self.P, n, prm, self.cell_start, self.cell_list, self.cell_idx, self.pair_ij,
-                self.pair_h, self.new_ij, self.new_h, self.cnt)
+        rebuild(self.P, Q, n, prm, self.cell_start, self.cell_list, self.cell_idx, self.pair_ij,
+                self.pair_h, self.new_ij, self.new_h, self.tmp_ij, self.row, self.cnt)
         self._check_error()
         refresh_active(n, Q, self.pair_ij, self.bond_ij, self.bond_st, self.act_p,
                        self.act_pair, self.act_bond, self.cnt)
         self._initial = self.copy_state()
+
+    # ------------------------------------------------------------------ variation
+    def _variation_scale(self, variation: float, rng) -> np.ndarray:
+        """The per-bond scale factors of a variation field (ones when variation is 0)."""
+        if not (isinstance(variation, (int, float)) and np.isfinite(variation)
+                and 0.0 <= variation <= 1.0):
+            raise ValueError(f"variation={variation!r} must be in [0, 1]")
+        bed = self.bed
+        nb = bed.bond_ij.shape[0]
+        if variation > 0.0:
+            if rng is None:
+                raise ValueError("rng=None: a Generator or int seed is required when variation > 0")
+            gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+            pos = bed.positions_m
+            xm = 0.5 * (pos[bed.bond_ij[:, 0], 0] + pos[bed.bond_ij[:, 1], 0])
+            return variation_field(xm, variation, gen)
+        return np.ones(nb)
+
+    def _apply_scale(self, scale: np.ndarray) -> None:
+        """Bond stiffness, damping and strength scaled by ``scale``; time step checked."""
+        p = self.params
+        s_max = float(scale.max()) if scale.size else 1.0
+        dt_max = p.stable_dt_s(max(s_max, 1.0))
+        dt_s = dt_max if self._dt_auto else self._dt_requested
+        if dt_s > dt_max * (1.0 + 1e-12):
+            raise ValueError(
+                f"dt_s={dt_s!r} is above the stable time step {dt_max:.6g} s "
+                "(range (0, stable]); see SoilParams.stable_dt_s"
+            )
+        self.dt_max_s = dt_max
+        self.dt_s = float(dt_s)
+        self.bond_scale = scale
+        bp = self.bond_p
+        if bp.shape[0]:
+            k0 = self._bond_k0
+            bp[:, L.B_KN] = k0[:, 0] * scale
+            bp[:, L.B_KS] = k0[:, 1] * scale
+            bp[:, L.B_KB] = k0[:, 2] * scale
+            z = p.bond_damping
+            bp[:, L.B_CN] = 2.0 * z * np.sqrt(bp[:, L.B_KN] * self._bond_mstar)
+            bp[:, L.B_CS] = 2.0 * z * np.sqrt(bp[:, L.B_KS] * self._bond_mstar)
+            bp[:, L.B_CB] = 2.0 * z * np.sqrt(bp[:, L.B_KB] * self._bond_istar)
+            bp[:, L.B_SIG] = p.bond_sigma_Pa * scale
+            bp[:, L.B_TAU] = p.bond_tau_Pa * scale
 
     # ------------------------------------------------------------------ stepping
     def _check_error(self) -> None:
@@ -299,13 +332,22 @@ class SoilSim:
         dt = duration_s / nsub
         self.tool_q[:] = q
         self.seg_load[:] = 0.0
-        err = advance_kernel(
+        args = (
             nsub, dt, self.P, self.Q, self.pair_ij, self.pair_h, self.new_ij, self.new_h,
             self.bond_ij, self.bond_p, self.bond_f, self.bond_st, self.seg, self.seg_i,
             self.tool_q, self.segw, self.th_t, self.th_r, self.wall_h, self.seg_load,
             self.act_p, self.act_pair, self.act_bond, self.cell_start, self.cell_list,
-            self.cell_idx, self.dmin, self.prm, self.cnt,
+            self.cell_idx, self.dmin, self.prm, self.cnt, self.tmp_ij, self.row,
         )
+        nth = numba.get_num_threads() if _jit.PARALLEL else 1
+        if nth > 1:
+            from .par import advance_kernel_par  # compiled on first use only
+
+            if self._buf.shape[0] != nth:
+                self._buf = np.zeros((nth, self.n, 3))
+            err = advance_kernel_par(*args, self._buf)
+        else:
+            err = advance_kernel(*args)
         self.time_s += duration_s
         if err:
             self._check_error()
@@ -348,8 +390,20 @@ class SoilSim:
             getattr(self, k)[...] = state[k]
         self.time_s = float(state["time_s"])
 
-    def reset(self) -> None:
-        """Back to the state at construction (the bed template): a copy, no settling."""
+    def reset(self, variation: float | None = None,
+              rng: np.random.Generator | int | None = None) -> None:
+        """Back to the state at construction (the bed template): a copy, no settling.
+
+        Args:
+            variation: ``None`` (default) keeps the current soil-variation field; a number
+                in [0, 1] draws a new field from ``rng`` (as in the constructor; 0 is a
+                uniform soil) without rebuilding the simulation. With ``dt_s=None`` at
+                construction the time step follows the new field's stable step; an
+                explicit ``dt_s`` above it raises ValueError (state unchanged).
+            rng: numpy Generator or int seed of the new field (required if variation > 0).
+        """
+        if variation is not None:
+            self._apply_scale(self._variation_scale(variation, rng))
         self.restore_state(self._initial)
 
     # ------------------------------------------------------------------ read-outs

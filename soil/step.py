@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from ._jit import njit_serial
-from .grid import bin_particles, build_pairs
+from .grid import bin_particles, build_pairs_moved
 from .laws import hertz_mindlin
 from .layout import (
     AWAKE,
@@ -44,6 +44,7 @@ from .layout import (
     BF_N,
     BF_S,
     BOND_INTACT,
+    BOND_JUST_OFFSET,
     BOND_SHEAR,
     BOND_TENSION,
     C_BREAK_S,
@@ -59,13 +60,13 @@ from .layout import (
     C_NWAKE,
     C_REFRESH,
     C_STEP,
-    ERR_CELL_CROWDED,
     ERR_NONFINITE,
     ERR_PAIR_CAPACITY,
     FX,
     FY,
     II,
     IM,
+    MOVED,
     NBB,
     P_AL_SS,
     P_AL_ST,
@@ -168,17 +169,19 @@ def refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, c
 
 
 @njit_serial
-def rebuild(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h, cnt):
-    """Re-bin particles and rebuild the pair list, carrying the contact histories over."""
+def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
+            tmp_ij, row, cnt):
+    """Re-bin particles and rebuild the pair list, carrying the contact histories over.
+
+    The search runs from the particles flagged ``Q[:, MOVED]`` only
+    (:func:`soil.grid.build_pairs_moved`, same list as a full search); the flags are
+    cleared.
+    """
     bin_particles(P, n, prm, cell_start, cell_list, cell_idx)
-    k = build_pairs(
-        P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, cnt[C_NPAIR], new_ij, new_h
-    )
+    k = build_pairs_moved(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
+                          cnt[C_NPAIR], new_ij, new_h, tmp_ij, row)
     if k == -1:
         cnt[C_ERR] = ERR_PAIR_CAPACITY
-        return
-    if k == -2:
-        cnt[C_ERR] = ERR_CELL_CROWDED
         return
     nh = pair_h.shape[1]
     for p in range(k):
@@ -194,11 +197,12 @@ def rebuild(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij,
 
 # --------------------------------------------------------------------------- phases
 @njit_serial
-def kick_drift(P, act_p, nact, dt, half_skin2):
+def kick_drift(P, Q, act_p, nact, dt, half_skin2):
     """v += dt/2 F/m, x += v dt; returns True when the pair list must be rebuilt."""
     need = False
     for k in range(nact):
         i = act_p[k]
+        Q[i, MOVED] = 1
         P[i, VX] += 0.5 * dt * P[i, FX] * P[i, IM]
         P[i, VY] += 0.5 * dt * P[i, FY] * P[i, IM]
         P[i, W] += 0.5 * dt * P[i, TQ] * P[i, II]
@@ -321,30 +325,44 @@ def _pair_law(P, pair_h, p, i, j, e43, g8, mu, mur, dt):
 
 
 @njit_serial
-def pair_forces(P, Q, pair_ij, pair_h, act_pair, nact, prm, dt):
-    """Hertz-Mindlin soil-soil contacts over the active pairs (scattered, serial)."""
+def pair_range(P, Fo, ox, oy, ot, pair_ij, pair_h, act_pair, lo, hi, prm, dt):
+    """Soil-soil contacts of the active pairs ``act_pair[lo:hi]``, forces and torques
+    scattered into ``Fo[:, ox]``, ``Fo[:, oy]``, ``Fo[:, ot]`` (``Fo`` is ``P`` itself in the
+    serial kernel, a per-chunk buffer in the parallel one)."""
     e43 = (4.0 / 3.0) * prm[P_E_SS]
     g8 = 8.0 * prm[P_G_SS]
     mu = prm[P_MU_SS]
     mur = prm[P_MUR_SS]
-    for k in range(nact):
+    for k in range(lo, hi):
         p = act_pair[k]
         i = pair_ij[p, 0]
         j = pair_ij[p, 1]
         hit, fx, fy, ti, tj = _pair_law(P, pair_h, p, i, j, e43, g8, mu, mur, dt)
         if hit:
-            P[i, FX] += fx
-            P[i, FY] += fy
-            P[j, FX] -= fx
-            P[j, FY] -= fy
-            P[i, TQ] += ti
-            P[j, TQ] += tj
+            Fo[i, ox] += fx
+            Fo[i, oy] += fy
+            Fo[j, ox] -= fx
+            Fo[j, oy] -= fy
+            Fo[i, ot] += ti
+            Fo[j, ot] += tj
 
 
 @njit_serial
-def bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, nact, dt, cnt):
-    """Parallel bonds over the active intact bonds; breaks are final and counted by mode."""
-    for k in range(nact):
+def pair_forces(P, Q, pair_ij, pair_h, act_pair, nact, prm, dt):
+    """Hertz-Mindlin soil-soil contacts over the active pairs (scattered, serial)."""
+    pair_range(P, P, FX, FY, TQ, pair_ij, pair_h, act_pair, 0, nact, prm, dt)
+
+
+@njit_serial
+def bond_range(P, Fo, ox, oy, ot, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, lo, hi, dt,
+               cnt, defer):
+    """Parallel bonds ``act_bond[lo:hi]`` (the intact ones), forces scattered into ``Fo``
+    (see :func:`pair_range`). A break is final. With ``defer`` False it is counted at once
+    (by mode, and in ``Q[:, NBB]``); with ``defer`` True (parallel chunks) the bond is only
+    marked ``BOND_JUST_OFFSET + mode`` and :func:`count_breaks` counts it afterwards.
+    Returns the number of bonds broken."""
+    nbrk = 0
+    for k in range(lo, hi):
         b = act_bond[k]
         if bond_st[b] != BOND_INTACT:
             continue
@@ -372,14 +390,18 @@ def bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, nact, dt, cnt)
         sigma = fn_el * bond_p[b, B_IA] + abs(m_el) * bond_p[b, B_RBI]
         tau = abs(fs_el) * bond_p[b, B_IA]
         if sigma >= bond_p[b, B_SIG] or tau >= bond_p[b, B_TAU]:
-            if sigma >= bond_p[b, B_SIG]:
-                bond_st[b] = BOND_TENSION
-                cnt[C_BREAK_T] += 1
+            mode = BOND_TENSION if sigma >= bond_p[b, B_SIG] else BOND_SHEAR
+            nbrk += 1
+            if defer:
+                bond_st[b] = BOND_JUST_OFFSET + mode
             else:
-                bond_st[b] = BOND_SHEAR
-                cnt[C_BREAK_S] += 1
-            Q[i, NBB] += 1
-            Q[j, NBB] += 1
+                bond_st[b] = mode
+                if mode == BOND_TENSION:
+                    cnt[C_BREAK_T] += 1
+                else:
+                    cnt[C_BREAK_S] += 1
+                Q[i, NBB] += 1
+                Q[j, NBB] += 1
             bond_f[b, BF_N] = fn_el
             bond_f[b, BF_S] = fs_el
             bond_f[b, BF_M] = m_el
@@ -392,12 +414,37 @@ def bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, nact, dt, cnt)
         mb = m_el + bond_p[b, B_CB] * (wj - wi)
         fx = fn * nx + ft * tx
         fy = fn * ny + ft * ty
-        P[i, FX] += fx
-        P[i, FY] += fy
-        P[j, FX] -= fx
-        P[j, FY] -= fy
-        P[i, TQ] += ai * ft + mb
-        P[j, TQ] += aj * ft - mb
+        Fo[i, ox] += fx
+        Fo[i, oy] += fy
+        Fo[j, ox] -= fx
+        Fo[j, oy] -= fy
+        Fo[i, ot] += ai * ft + mb
+        Fo[j, ot] += aj * ft - mb
+    return nbrk
+
+
+@njit_serial
+def bond_forces(P, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, nact, dt, cnt):
+    """Parallel bonds over the active intact bonds; breaks are final and counted by mode."""
+    bond_range(P, P, FX, FY, TQ, Q, bond_ij, bond_p, bond_f, bond_st, act_bond, 0, nact, dt,
+               cnt, False)
+
+
+@njit_serial
+def count_breaks(Q, bond_ij, bond_st, act_bond, nact, cnt):
+    """Count the bonds marked as just broken by deferred :func:`bond_range` chunks."""
+    for k in range(nact):
+        b = act_bond[k]
+        st = bond_st[b]
+        if st > BOND_JUST_OFFSET:
+            mode = st - BOND_JUST_OFFSET
+            bond_st[b] = mode
+            if mode == BOND_TENSION:
+                cnt[C_BREAK_T] += 1
+            else:
+                cnt[C_BREAK_S] += 1
+            Q[bond_ij[b, 0], NBB] += 1
+            Q[bond_ij[b, 1], NBB] += 1
 
 
 @njit_serial
@@ -548,43 +595,59 @@ def _wall(P, wall_h, i, slot, delta, nx, ny, ai, e_s, g_s, mu, mur, al, eta, dt)
 
 
 @njit_serial
-def wall_forces(P, wall_h, act_p, nact, prm, dt):
-    """Bin floor (y = P_FLOOR) and end walls (x = 0, x = P_BIN_L), soil-steel laws."""
+def wall_one(P, wall_h, i, prm, dt):
+    """Bin floor (y = P_FLOOR) and end walls (x = 0, x = P_BIN_L) on particle i."""
     e_s = prm[P_E_ST]
     g_s = prm[P_G_ST]
     mu = prm[P_MU_ST]
     mur = prm[P_MUR_ST]
     al = prm[P_AL_ST]
     eta = prm[P_ETA_R]
-    floor = prm[P_FLOOR]
-    length = prm[P_BIN_L]
-    use_f = prm[P_WALL_F] != 0.0
-    use_l = prm[P_WALL_L] != 0.0
-    use_r = prm[P_WALL_R] != 0.0
+    r = P[i, R]
+    if prm[P_WALL_F] != 0.0:
+        gap = P[i, Y] - prm[P_FLOOR]
+        if gap < r:
+            _wall(P, wall_h, i, 0, r - gap, 0.0, -1.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+        else:
+            wall_h[i, 0] = 0.0
+            wall_h[i, 1] = 0.0
+    if prm[P_WALL_L] != 0.0:
+        gap = P[i, X]
+        if gap < r:
+            _wall(P, wall_h, i, 1, r - gap, -1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+        else:
+            wall_h[i, 2] = 0.0
+            wall_h[i, 3] = 0.0
+    if prm[P_WALL_R] != 0.0:
+        gap = prm[P_BIN_L] - P[i, X]
+        if gap < r:
+            _wall(P, wall_h, i, 2, r - gap, 1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+        else:
+            wall_h[i, 4] = 0.0
+            wall_h[i, 5] = 0.0
+
+
+@njit_serial
+def wall_forces(P, wall_h, act_p, nact, prm, dt):
+    """Bin floor (y = P_FLOOR) and end walls (x = 0, x = P_BIN_L), soil-steel laws."""
     for k in range(nact):
-        i = act_p[k]
-        r = P[i, R]
-        if use_f:
-            gap = P[i, Y] - floor
-            if gap < r:
-                _wall(P, wall_h, i, 0, r - gap, 0.0, -1.0, gap, e_s, g_s, mu, mur, al, eta, dt)
-            else:
-                wall_h[i, 0] = 0.0
-                wall_h[i, 1] = 0.0
-        if use_l:
-            gap = P[i, X]
-            if gap < r:
-                _wall(P, wall_h, i, 1, r - gap, -1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
-            else:
-                wall_h[i, 2] = 0.0
-                wall_h[i, 3] = 0.0
-        if use_r:
-            gap = length - P[i, X]
-            if gap < r:
-                _wall(P, wall_h, i, 2, r - gap, 1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
-            else:
-                wall_h[i, 4] = 0.0
-                wall_h[i, 5] = 0.0
+        wall_one(P, wall_h, act_p[k], prm, dt)
+
+
+@njit_serial
+def kick_one(P, i, dt, local_damping):
+    """Second half kick of particle i; False when its state is not finite."""
+    fx = P[i, FX]
+    fy = P[i, FY]
+    tq = P[i, TQ]
+    if local_damping > 0.0:
+        fx -= local_damping * abs(fx) * np.sign(P[i, VX])
+        fy -= local_damping * abs(fy) * np.sign(P[i, VY])
+        tq -= local_damping * abs(tq) * np.sign(P[i, W])
+    P[i, VX] += 0.5 * dt * fx * P[i, IM]
+    P[i, VY] += 0.5 * dt * fy * P[i, IM]
+    P[i, W] += 0.5 * dt * tq * P[i, II]
+    return np.isfinite(P[i, X]) and np.isfinite(P[i, Y]) and np.isfinite(P[i, VX])
 
 
 @njit_serial
@@ -595,18 +658,7 @@ def kick(P, act_p, nact, dt, local_damping):
     """
     ok = True
     for k in range(nact):
-        i = act_p[k]
-        fx = P[i, FX]
-        fy = P[i, FY]
-        tq = P[i, TQ]
-        if local_damping > 0.0:
-            fx -= local_damping * abs(fx) * np.sign(P[i, VX])
-            fy -= local_damping * abs(fy) * np.sign(P[i, VY])
-            tq -= local_damping * abs(tq) * np.sign(P[i, W])
-        P[i, VX] += 0.5 * dt * fx * P[i, IM]
-        P[i, VY] += 0.5 * dt * fy * P[i, IM]
-        P[i, W] += 0.5 * dt * tq * P[i, II]
-        if not (np.isfinite(P[i, X]) and np.isfinite(P[i, Y]) and np.isfinite(P[i, VX])):
+        if not kick_one(P, act_p[k], dt, local_damping):
             ok = False
     return ok
 
@@ -712,7 +764,7 @@ def sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, se
 def advance_kernel(
     nsub, dt, P, Q, pair_ij, pair_h, new_ij, new_h, bond_ij, bond_p, bond_f, bond_st,
     seg, seg_i, tool_q, segw, th_t, th_r, wall_h, seg_load, act_p, act_pair, act_bond,
-    cell_start, cell_list, cell_idx, dmin, prm, cnt,
+    cell_start, cell_list, cell_idx, dmin, prm, cnt, tmp_ij, row,
 ):
     """Run ``nsub`` substeps of ``dt`` seconds. Returns 0, or an error code (layout.ERR_*).
 
@@ -727,14 +779,16 @@ def advance_kernel(
     sleep_on = prm[P_SLEEP] != 0.0
     every = max(int(prm[P_SLEEP_EVERY]), 1)
     if cnt[C_NPAIR] < 0:
-        rebuild(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h, cnt)
+        rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
+                    tmp_ij, row, cnt)
         if cnt[C_ERR] != 0:
             return cnt[C_ERR]
     if cnt[C_REFRESH] != 0:
         refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
     for k in range(nsub):
-        if kick_drift(P, act_p, cnt[C_NACT_P], dt, half_skin2):
-            rebuild(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h, cnt)
+        if kick_drift(P, Q, act_p, cnt[C_NACT_P], dt, half_skin2):
+            rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
+                    tmp_ij, row, cnt)
             if cnt[C_ERR] != 0:
                 return cnt[C_ERR]
         if cnt[C_REFRESH] != 0:

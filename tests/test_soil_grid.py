@@ -25,3 +25,51 @@ def test_cell_list_equals_all_pairs(seed):
 def test_neighbour_pairs_rejects_bad_radius():
     with pytest.raises(ValueError, match="radii_m"):
         neighbour_pairs(np.zeros((2, 2)), np.array([0.01, 0.0]), 0.001)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_moved_only_rebuild_equals_full_rebuild(seed):
+    """Searching from the moved particles only gives the full search's list and histories."""
+    from soil import layout as L
+    from soil.grid import bin_particles, build_pairs, build_pairs_moved, grid_params
+
+    rng = np.random.default_rng(seed)
+    n = 500
+    pos = rng.uniform([0.0, -0.2], [0.6, 0.0], (n, 2))
+    rad = rng.uniform(0.006, 0.01, n)
+    skin = 0.004
+    P = np.zeros((n, L.NPF))
+    P[:, L.X], P[:, L.Y], P[:, L.R] = pos[:, 0], pos[:, 1], rad
+    Q = np.zeros((n, L.NPI), dtype=np.int64)
+    prm = np.zeros(L.NPRM)
+    x0, y0, cs, gnx, gny = grid_params(-0.05, 0.65, -0.25, 0.05, float(rad.max()), skin)
+    prm[L.P_GX0], prm[L.P_GY0], prm[L.P_GCS], prm[L.P_GNX], prm[L.P_GNY] = x0, y0, cs, gnx, gny
+    prm[L.P_SKIN] = skin
+    cell_start = np.zeros(gnx * gny + 1, dtype=np.int64)
+    cell_list = np.zeros(n, dtype=np.int64)
+    cell_idx = np.zeros(n, dtype=np.int64)
+    cap = 16 * n
+    nh = 3
+
+    def full(old_ij, old_h, n_old):
+        bin_particles(P, n, prm, cell_start, cell_list, cell_idx)
+        new_ij, new_h = np.zeros((cap, 2), np.int64), np.zeros((cap, nh))
+        k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h, n_old,
+                        new_ij, new_h)
+        return new_ij[:k].copy(), new_h[:k].copy()
+
+    ij0, h0 = full(np.zeros((1, 2), np.int64), np.zeros((1, nh)), 0)
+    h0 = rng.normal(size=h0.shape)  # histories to carry over
+    # move a random third of the particles (some far enough to change their pairs)
+    moved = rng.random(n) < 0.33
+    P[moved, L.X] += rng.normal(0.0, 0.003, moved.sum())
+    P[moved, L.Y] += rng.normal(0.0, 0.003, moved.sum())
+    ij_ref, h_ref = full(ij0, h0, len(ij0))
+    Q[:, L.MOVED] = moved
+    new_ij, new_h = np.zeros((cap, 2), np.int64), np.zeros((cap, nh))
+    k = build_pairs_moved(P, Q, n, prm, cell_start, cell_list, cell_idx, ij0, h0, len(ij0),
+                          new_ij, new_h, np.zeros((cap, 2), np.int64), np.zeros(n + 1, np.int64))
+    assert not np.array_equal(ij_ref, ij0)  # the motion did change the list
+    np.testing.assert_array_equal(new_ij[:k], ij_ref)
+    np.testing.assert_array_equal(new_h[:k], h_ref)
+    assert not Q[:, L.MOVED].any()  # the flags are cleared

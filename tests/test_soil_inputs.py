@@ -114,3 +114,32 @@ def test_cache_hit_and_corrupted_template_rebuilt(tmp_path):
 def test_cache_dir_env(monkeypatch, tmp_path):
     monkeypatch.setenv("SHOVEL_SOIL_CACHE", str(tmp_path / "x"))
     assert soil.cache_dir() == tmp_path / "x"
+
+
+def test_reset_with_new_variation_equals_fresh_construction():
+    bed = soil.build_bed(soil.get_params(), length_m=0.3, depth_m=0.08, seed=5)
+    tool = soil.Tool(points_local_m=[[0, 0], [0, -0.06]], width_m=[0.1])
+    fresh = soil.SoilSim(bed, tools=[tool], variation=0.3, rng=7, threads=1)
+    reused = soil.SoilSim(bed, tools=[tool], threads=1)
+    pose, vel = np.array([[0.05, 0.02, 0.0]]), np.array([[1.0, -0.3, 0.5]])
+    for _ in range(5):
+        reused.advance(0.001, pose, vel)
+    reused.reset(variation=0.3, rng=7)
+    assert reused.dt_s == fresh.dt_s and reused.dt_s < soil.SoilSim(bed).dt_s
+    np.testing.assert_array_equal(reused.bond_p, fresh.bond_p)
+    for sim in (fresh, reused):
+        p = pose.copy()
+        for _ in range(20):
+            sim.advance(0.001, p, vel)
+            p = p + vel * 0.001
+    np.testing.assert_array_equal(reused.positions_m, fresh.positions_m)
+    np.testing.assert_array_equal(reused.bond_status, fresh.bond_status)
+    reused.reset(variation=0.0)  # back to the uniform soil
+    np.testing.assert_array_equal(reused.bond_p, soil.SoilSim(bed).bond_p)
+    reused.reset()  # keeps the current field
+    np.testing.assert_array_equal(reused.bond_scale, np.ones(bed.n_bonds))
+    with pytest.raises(ValueError, match="rng"):
+        reused.reset(variation=0.2)
+    with pytest.raises(ValueError, match="dt_s"):
+        fixed = soil.SoilSim(bed, dt_s=soil.SoilSim(bed).dt_s)
+        fixed.reset(variation=0.5, rng=1)  # the stiffer field needs a smaller step

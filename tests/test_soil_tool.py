@@ -59,24 +59,40 @@ def test_force_scales_with_width(bed):
     np.testing.assert_allclose(out[1], 2 * out[0], rtol=1e-12)  # same slab, twice the width
 
 
-def test_sleeping_agrees_with_all_awake(bed):
-    awake, fa, ma = push(bed, sleep=False)
-    asleep, fs, ms = push(bed, sleep=True)
-    print(f"mean awake {asleep.mean_awake:.0f} of {bed.n_particles}")
-    assert asleep.mean_awake < 0.8 * bed.n_particles  # sleeping did take a share of the bed
+SLEEP_SEEDS = (0, 1, 2, 3)
+
+
+def test_sleeping_agrees_with_all_awake(bed, tmp_path_factory):
     # Granular flow is chaotic: single trajectories diverge, so the comparison is on the
-    # quantities the env uses. Stated tolerance: mean horizontal force over the cut within
-    # 15 %, bonds broken within 25 % (sleepers are rigid, so bonds at the edge of the awake
-    # zone stretch less: measured 16 % fewer breaks), surface profile within 3 mm RMS.
-    assert fs[50:, 0].mean() == pytest.approx(fa[50:, 0].mean(), rel=0.15)
-    nb_a = awake.bonds_broken_tension + awake.bonds_broken_shear
-    nb_s = asleep.bonds_broken_tension + asleep.bonds_broken_shear
-    assert nb_s == pytest.approx(nb_a, rel=0.25)
-    # where the soil is: particle counts in 5 cm columns, L1 difference over the total
-    # (the max-height surface is dominated by single airborne grains, so it is not used)
+    # quantities the env uses, and over an ensemble of beds (seeds 0-3): one cut is below
+    # the noise floor of its own mean force. Measured on seeds 0-2, two ALL-AWAKE runs that
+    # differ only in round-off (fastmath on and off) gave mean forces 10 %, 1 % and 24 %
+    # apart and column-count L1 differences of 8.6 %, 5.0 % and 5.8 % (docs/soil.md), so
+    # a single-bed comparison passes or fails by chance. Stated tolerances (unchanged),
+    # now on the ensemble: mean horizontal force over the cut within 15 %, bonds broken
+    # within 25 % (sleepers are rigid, so bonds at the edge of the awake zone stretch
+    # less), particle counts in 5 cm columns (summed over the beds) within 8 % L1.
+    d = tmp_path_factory.mktemp("cache_sleep")
+    fa, fs, nb_a, nb_s, ha, hs, n_tot, awake_share = [], [], 0, 0, 0, 0, 0, []
     edges = np.arange(0.0, bed.length_m + 0.05, 0.05)
-    ha = np.histogram(awake.positions_m[:, 0], edges)[0]
-    hs = np.histogram(asleep.positions_m[:, 0], edges)[0]
-    moved = np.abs(ha - hs).sum() / bed.n_particles
+    for seed in SLEEP_SEEDS:
+        b = bed if seed == 0 else soil.build_bed(
+            soil.get_params(), length_m=1.2, depth_m=0.1, seed=seed, directory=d)
+        awake, f_a, _ = push(b, sleep=False)
+        asleep, f_s, _ = push(b, sleep=True)
+        awake_share.append(asleep.mean_awake / b.n_particles)
+        fa.append(f_a[50:, 0].mean())
+        fs.append(f_s[50:, 0].mean())
+        nb_a += awake.bonds_broken_tension + awake.bonds_broken_shear
+        nb_s += asleep.bonds_broken_tension + asleep.bonds_broken_shear
+        ha = ha + np.histogram(awake.positions_m[:, 0], edges)[0]
+        hs = hs + np.histogram(asleep.positions_m[:, 0], edges)[0]
+        n_tot += b.n_particles
+    print(f"awake share {np.round(awake_share, 2)}, mean forces sleeping {np.round(fs, 1)} "
+          f"all-awake {np.round(fa, 1)}, bonds broken {nb_s} vs {nb_a}")
+    assert np.mean(awake_share) < 0.8  # sleeping did take a share of the bed
+    assert np.mean(fs) == pytest.approx(np.mean(fa), rel=0.15)
+    assert nb_s == pytest.approx(nb_a, rel=0.25)
+    moved = np.abs(ha - hs).sum() / n_tot
     print(f"column-count L1 difference {moved:.3f}")
-    assert moved < 0.08  # stated tolerance 8 % of the particles (measured 4.9 %)
+    assert moved < 0.08  # stated tolerance 8 % of the particles
