@@ -62,7 +62,11 @@ class SoilSim:
         rng: numpy Generator or int seed for the variation field (required if variation > 0).
         sleep: let particles far from the tools sleep (see soil.step).
         walls: which bin walls act: any of ``"floor", "left", "right"``.
-        threads: numba thread count to set (None keeps the current one).
+        threads: numba thread count to set (None keeps the current one). With
+            ``threads > 1`` (and ``SHOVEL_SOIL_PARALLEL`` on) :meth:`advance` runs the
+            parallel driver :mod:`soil.par` with that many chunks (at most the numba thread
+            count in force at the call); with ``None`` or 1 the serial kernel, whose
+            results are bit-identical for the same seed.
         local_damping: Cundall local damping factor in [0, 1) (0 in normal use; the bed
             builder uses it to settle quickly).
     """
@@ -84,6 +88,8 @@ class SoilSim:
         self.bed = bed
         self.tools = list(tools)
         set_threads(threads)
+        # the parallel driver only when asked for (deposition, tests, the env: serial)
+        self.threads = 1 if threads is None else int(threads)
         if not (np.isfinite(variation) and 0.0 <= variation <= 1.0):
             raise ValueError(f"variation={variation!r} must be in [0, 1]")
         if not (np.isfinite(local_damping) and 0.0 <= local_damping < 1.0):
@@ -339,7 +345,7 @@ class SoilSim:
             self.act_p, self.act_pair, self.act_bond, self.cell_start, self.cell_list,
             self.cell_idx, self.dmin, self.prm, self.cnt, self.tmp_ij, self.row,
         )
-        nth = numba.get_num_threads() if _jit.PARALLEL else 1
+        nth = min(self.threads, numba.get_num_threads()) if _jit.PARALLEL else 1
         if nth > 1:
             from .par import advance_kernel_par  # compiled on first use only
 
