@@ -1,0 +1,209 @@
+"""Train PPO on ShovelSoil-v0, then compare it with the baselines on held-out seeds.
+
+    python train.py                       # the default: DEM backend, a short laptop run
+    python train.py --backend regression --config agents/hyperparams/ppo_regression.yml
+    python train.py --timesteps 200000 --n-envs 2 --out runs/ppo_long   # headline setting
+
+Flags: ``--backend``, ``--timesteps``, ``--n-envs``, ``--seed``, ``--out``,
+``--env-kwargs key=value ...``, ``--config FILE`` (rl-baselines3-zoo YAML, keyed by env id),
+``--eval-episodes`` (baseline comparison at the end; 0 skips it). Saves, together in
+``--out``: ``model.zip``, ``vecnormalize.pkl``, ``config.json`` (the resolved
+configuration), ``eval.json`` (the comparison), checkpoints, the best model of the
+``EvalCallback`` (held-out seeds) and TensorBoard logs (``tb/``).
+
+Each worker process runs one numba thread (``NUMBA_NUM_THREADS=1``): on a 2-core machine
+the parallel environments already use both cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "agents" / "hyperparams" / "ppo.yml"
+ENV_ID = "ShovelSoil-v0"
+#: Training seeds are below this; evaluation uses agents.evaluate.EVAL_SEED0 and up.
+TRAIN_SEED_LIMIT = 10_000
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """The env's entry of an rl-baselines3-zoo hyperparameter YAML file."""
+    import yaml
+
+    with open(path) as fh:
+        cfg = yaml.safe_load(fh)
+    if ENV_ID not in cfg:
+        raise ValueError(f"--config {path}: no entry for {ENV_ID!r} (keys: {list(cfg)})")
+    return dict(cfg[ENV_ID])
+
+
+def policy_kwargs_from(text: str | dict | None) -> dict[str, Any]:
+    """rl-zoo writes policy_kwargs as a "dict(...)" string; parse it without builtins."""
+    if text is None:
+        return {}
+    if isinstance(text, dict):
+        return text
+    return eval(text, {"__builtins__": {}}, {"dict": dict})  # noqa: S307 - zoo's own format
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Train, save, evaluate; returns the resolved configuration and results."""
+    ap = argparse.ArgumentParser(description="train PPO on ShovelSoil-v0")
+    ap.add_argument("--backend", choices=["dem", "regression"], default=None)
+    ap.add_argument("--timesteps", type=int, default=None)
+    ap.add_argument("--n-envs", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path("runs/ppo"))
+    ap.add_argument("--env-kwargs", nargs="*", default=None)
+    ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    ap.add_argument("--eval-episodes", type=int, default=5)
+    ap.add_argument("--eval-freq", type=int, default=None, help="env steps between evals")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+    from agents.evaluate import EVAL_SEED0, default_policies, evaluate, format_table, parse_kv
+
+    hp = load_config(args.config)
+    env_kwargs = dict(hp.pop("env_kwargs", {}) or {})
+    env_kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in env_kwargs.items()}
+    env_kwargs.update(parse_kv(args.env_kwargs))
+    if args.backend:
+        env_kwargs["backend"] = args.backend
+    env_kwargs.setdefault("backend", "dem")
+    n_envs = int(args.n_envs or hp.pop("n_envs", 2))
+    hp.pop("n_envs", None)
+    timesteps = int(args.timesteps or hp.pop("n_timesteps", 2048))
+    hp.pop("n_timesteps", None)
+    normalize = bool(hp.pop("normalize", True))
+    policy = hp.pop("policy", "MlpPolicy")
+    pkw = policy_kwargs_from(hp.pop("policy_kwargs", None))
+    if not (0 <= args.seed < TRAIN_SEED_LIMIT):
+        raise SystemExit(f"--seed {args.seed} must be in [0, {TRAIN_SEED_LIMIT})")
+    resolved = {
+        "env_id": ENV_ID,
+        "env_kwargs": env_kwargs,
+        "n_envs": n_envs,
+        "timesteps": timesteps,
+        "seed": args.seed,
+        "normalize": normalize,
+        "policy": policy,
+        "policy_kwargs": pkw,
+        "ppo": hp,
+        "config_file": str(args.config),
+        "command": " ".join(sys.argv),
+    }
+    print(
+        f"Training PPO on {ENV_ID} ({env_kwargs['backend']} backend) for {timesteps} steps "
+        f"with {n_envs} envs, seed {args.seed}, into {args.out}.",
+        flush=True,
+    )
+    if env_kwargs["backend"] == "dem" and args.timesteps is None:
+        print(
+            "The default DEM run is sized to finish in under 20 minutes on a 2-core laptop; "
+            "the headline result needs --timesteps 200000 (see README).",
+            flush=True,
+        )
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    from shovel_env._io import atomic_write, write_json
+
+    # The regression backend steps in about a millisecond: worker processes would cost
+    # more than they save, so its envs run in-process.
+    use_subproc = n_envs > 1 and env_kwargs["backend"] == "dem"
+    vec_cls = SubprocVecEnv if use_subproc else DummyVecEnv
+    vec_kw = {"start_method": "forkserver"} if use_subproc else None
+    venv = make_vec_env(
+        f"shovel_env:{ENV_ID}",
+        n_envs=n_envs,
+        seed=args.seed,
+        env_kwargs=env_kwargs,
+        vec_env_cls=vec_cls,
+        vec_env_kwargs=vec_kw,
+    )
+    eval_env = make_vec_env(
+        f"shovel_env:{ENV_ID}", n_envs=1, seed=EVAL_SEED0, env_kwargs=env_kwargs
+    )
+    if normalize:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=hp.get("gamma", 0.99))
+        eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    n_steps = int(hp.get("n_steps", 2048))
+    eval_freq = args.eval_freq or max(n_steps * n_envs, timesteps // 4)
+    callbacks = [
+        EvalCallback(
+            eval_env,
+            n_eval_episodes=2,
+            eval_freq=max(eval_freq // n_envs, 1),
+            best_model_save_path=str(out / "best"),
+            log_path=str(out / "eval_log"),
+            deterministic=True,
+            verbose=0,
+        ),
+        CheckpointCallback(
+            save_freq=max(eval_freq // n_envs, 1),
+            save_path=str(out / "ckpt"),
+            name_prefix="ppo",
+            save_vecnormalize=normalize,
+        ),
+    ]
+    progress = not args.no_progress
+    try:
+        import rich  # noqa: F401
+        import tqdm  # noqa: F401
+    except ImportError:
+        progress = False
+    model = PPO(
+        policy,
+        venv,
+        seed=args.seed,
+        policy_kwargs=pkw,
+        tensorboard_log=str(out / "tb"),
+        device="cpu",
+        verbose=0,
+        **hp,
+    )
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress)
+    train_s = time.perf_counter() - t0
+    resolved["train_wall_s"] = train_s
+    resolved["steps_per_s"] = timesteps / train_s
+    atomic_write(out / "model.zip", lambda tmp: model.save(tmp))
+    if normalize:
+        atomic_write(out / "vecnormalize.pkl", lambda tmp: venv.save(tmp))
+    write_json(out / "config.json", resolved)
+    print(
+        f"trained in {train_s:.0f} s ({timesteps / train_s:.1f} env steps/s); "
+        f"saved {out / 'model.zip'}",
+        flush=True,
+    )
+    venv.close()
+    eval_env.close()
+    results: dict[str, Any] = {}
+    if args.eval_episodes > 0:
+        pols = default_policies(str(out / "model.zip"), None)
+        results = evaluate(pols, env_kwargs, args.eval_episodes)
+        print(format_table(results))
+        write_json(
+            out / "eval.json",
+            {
+                "env_kwargs": env_kwargs,
+                "seed0": EVAL_SEED0,
+                "episodes": args.eval_episodes,
+                "results": results,
+            },
+        )
+    return {"config": resolved, "results": results}
+
+
+if __name__ == "__main__":
+    main()

@@ -300,6 +300,7 @@ class DemBackend(_Backend):
     def reset(self, variation: float = 0.0, rng: np.random.Generator | None = None) -> None:
         """Back to the start of an episode with a fresh bed (and a new variation field)."""
         import soil
+
         if self.sim is None or variation > 0.0 or self._variation > 0.0:
             self.sim = soil.SoilSim(
                 self.bed, tools=[self.tool], variation=variation, rng=rng, threads=self.soil_threads

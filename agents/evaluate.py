@@ -1,0 +1,281 @@
+"""Evaluate policies on ShovelSoil-v0, every one on the same seeds.
+
+    python -m agents.evaluate --model runs/ppo/model.zip --episodes 10 --json out.json \
+        [--backend dem] [--env-kwargs key=value ...] [--seed 1000] [--plots DIR]
+
+Reports per policy: mean return with a 95 % confidence interval (Student t over
+episodes), mean and peak shaft torque and bending moment, time to till the bin, tilled
+depth and bite pitch. Policies: the PPO model (if given, with the ``vecnormalize.pkl``
+beside it), the paper's regression optimum and field points as constants, the best
+constant of a sweep CSV (``--sweep-csv``, from ``python -m agents.sweep``), the load
+feedback controller and random actions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import shovel_env  # noqa: F401  (registers the env)
+from agents.policies import (
+    ConstantPolicy,
+    LoadFeedbackPolicy,
+    RandomPolicy,
+    SB3Policy,
+    paper_baselines,
+)
+from shovel_env._io import save_figure, write_json
+
+#: Held-out evaluation seeds start here (training uses seeds below 10 000).
+EVAL_SEED0 = 1_000_000
+
+
+def parse_kv(items: list[str] | None) -> dict[str, Any]:
+    """``key=value`` strings to a dict; values parsed as JSON where possible."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"--env-kwargs item {item!r} must look like key=value")
+        k, v = item.split("=", 1)
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+        if isinstance(out[k], list):
+            out[k] = tuple(out[k])
+    return out
+
+
+def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> dict[str, Any]:
+    """One episode; returns its summary (and per-step traces when ``record``)."""
+    policy.reset(seed)
+    obs, info = env.reset(seed=seed)
+    total = 0.0
+    torque, bending, depth, steps = [], [], [], 0
+    trace: dict[str, list] = {k: [] for k in ("t", "forward", "shaft", "torque", "bending")}
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, r, terminated, truncated, info = env.step(policy(obs, env))
+        total += r
+        steps += 1
+        torque.append((info["shaft_torque_Nm"], info["shaft_torque_peak_Nm"]))
+        bending.append((info["bending_moment_Nm"], info["bending_moment_peak_Nm"]))
+        if info["depth_mm"] > 0:
+            depth.append(info["depth_mm"])
+        if record:
+            trace["t"].append(info["sim_time_s"])
+            trace["forward"].append(info["forward_speed_mps"])
+            trace["shaft"].append(info["shaft_speed_rpm"])
+            trace["torque"].append(info["shaft_torque_peak_Nm"])
+            trace["bending"].append(info["bending_moment_peak_Nm"])
+    t = np.array(torque)
+    m = np.array(bending)
+    out = {
+        "return": total,
+        "terminated": bool(terminated),
+        "time_s": info["sim_time_s"],
+        "steps": steps,
+        "torque_mean_Nm": float(t[:, 0].mean()),
+        "torque_peak_Nm": float(t[:, 1].max()),
+        "bending_mean_Nm": float(m[:, 0].mean()),
+        "bending_peak_Nm": float(m[:, 1].max()),
+        "depth_mm": float(np.mean(depth)) if depth else 0.0,
+        "pitch_mm": float(info["pitch_mm"]),
+    }
+    if record:
+        out["trace"] = trace
+    return out
+
+
+def _t95(n: int) -> float:
+    """Two-sided 95 % Student t quantile for n - 1 degrees of freedom."""
+    table = {
+        1: 12.706,
+        2: 4.303,
+        3: 3.182,
+        4: 2.776,
+        5: 2.571,
+        6: 2.447,
+        7: 2.365,
+        8: 2.306,
+        9: 2.262,
+        10: 2.228,
+        12: 2.179,
+        15: 2.131,
+        20: 2.086,
+        30: 2.042,
+    }
+    dof = max(n - 1, 1)
+    keys = sorted(table)
+    for k in keys:
+        if dof <= k:
+            return table[k]
+    return 1.96
+
+
+def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean and 95 % interval of the return, means of the other figures."""
+    r = np.array([e["return"] for e in episodes])
+    half = _t95(len(r)) * r.std(ddof=1) / math.sqrt(len(r)) if len(r) > 1 else float("nan")
+    keys = (
+        "time_s",
+        "torque_mean_Nm",
+        "torque_peak_Nm",
+        "bending_mean_Nm",
+        "bending_peak_Nm",
+        "depth_mm",
+        "pitch_mm",
+    )
+    out = {
+        "return_mean": float(r.mean()),
+        "return_ci95": [float(r.mean() - half), float(r.mean() + half)],
+        "episodes": len(r),
+        "finished": int(sum(e["terminated"] for e in episodes)),
+    }
+    for k in keys:
+        out[k] = float(np.mean([e[k] for e in episodes]))
+    return out
+
+
+def evaluate(
+    policies: list[Any],
+    env_kwargs: dict[str, Any],
+    episodes: int,
+    seed0: int = EVAL_SEED0,
+    progress: bool = True,
+) -> dict[str, dict[str, Any]]:
+    """Every policy on the seeds ``seed0 .. seed0 + episodes - 1``; returns summaries."""
+    env = gym.make("ShovelSoil-v0", **env_kwargs)
+    results = {}
+    for pol in policies:
+        eps = []
+        for k in range(episodes):
+            eps.append(run_episode(env, pol, seed0 + k))
+            if progress:
+                print(
+                    f"  {pol.name}: episode {k + 1}/{episodes} return {eps[-1]['return']:.2f}",
+                    file=sys.stderr,
+                )
+        results[pol.name] = summarise(eps)
+    env.close()
+    return results
+
+
+def format_table(results: dict[str, dict[str, Any]]) -> str:
+    """A plain-text comparison table."""
+    head = (
+        f"{'policy':42s} {'return (95% CI)':>26s} {'T mean':>7s} {'T peak':>7s} "
+        f"{'M mean':>7s} {'M peak':>7s} {'time s':>7s} {'depth':>6s} {'pitch':>6s}"
+    )
+    lines = [head, "-" * len(head)]
+    for name, s in sorted(results.items(), key=lambda kv: -kv[1]["return_mean"]):
+        lo, hi = s["return_ci95"]
+        lines.append(
+            f"{name[:42]:42s} {s['return_mean']:8.2f} [{lo:7.2f}, {hi:7.2f}] "
+            f"{s['torque_mean_Nm']:7.1f} {s['torque_peak_Nm']:7.1f} {s['bending_mean_Nm']:7.1f} "
+            f"{s['bending_peak_Nm']:7.1f} {s['time_s']:7.1f} {s['depth_mm']:6.1f} "
+            f"{s['pitch_mm']:6.1f}"
+        )
+    return "\n".join(lines)
+
+
+def best_constant_from_csv(path: str | Path) -> ConstantPolicy | None:
+    """The best constant policy of a sweep CSV (columns forward_mps, shaft_rpm, return_mean)."""
+    import csv
+
+    p = Path(path)
+    if not p.exists():
+        return None
+    with open(p, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        return None
+    best = max(rows, key=lambda r: float(r["return_mean"]))
+    return ConstantPolicy(
+        float(best["forward_mps"]),
+        float(best["shaft_rpm"]),
+        name=f"best constant {float(best['forward_mps']):.2f} m/s "
+        f"{float(best['shaft_rpm']):.0f} r/min",
+    )
+
+
+def plot_episode(env_kwargs: dict[str, Any], policies: list[Any], seed: int, path: Path) -> Path:
+    """Speeds and loads of one episode for each policy, side by side."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    env = gym.make("ShovelSoil-v0", **env_kwargs)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for pol in policies:
+        tr = run_episode(env, pol, seed, record=True)["trace"]
+        axes[0].plot(tr["t"], tr["forward"], label=pol.name)
+        axes[1].plot(tr["t"], tr["shaft"], label=pol.name)
+        axes[2].plot(tr["t"], tr["torque"], label=f"{pol.name}: torque")
+        axes[2].plot(tr["t"], tr["bending"], ls="--", label=f"{pol.name}: bending")
+    axes[0].set_ylabel("forward speed (m/s)")
+    axes[1].set_ylabel("shaft speed (r/min)")
+    axes[2].set_ylabel("peak load per step (N m)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    out = save_figure(fig, path, dpi=110)
+    plt.close(fig)
+    env.close()
+    return out
+
+
+def default_policies(model: str | None, sweep_csv: str | None) -> list[Any]:
+    """PPO (if a model is given), the paper's constants, the sweep's best, feedback, random."""
+    pols: list[Any] = []
+    if model:
+        vn = Path(model).with_name("vecnormalize.pkl")
+        pols.append(SB3Policy(model, vn if vn.exists() else None))
+    pols.extend(paper_baselines())
+    if sweep_csv:
+        best = best_constant_from_csv(sweep_csv)
+        if best is not None:
+            pols.append(best)
+    pols.append(LoadFeedbackPolicy())
+    pols.append(RandomPolicy())
+    return pols
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(description="evaluate policies on ShovelSoil-v0")
+    ap.add_argument("--model", default=None, help="SB3 PPO zip (vecnormalize.pkl beside it)")
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--json", default=None, help="write the results here")
+    ap.add_argument("--backend", default=None, choices=["dem", "regression"])
+    ap.add_argument("--env-kwargs", nargs="*", default=None)
+    ap.add_argument("--seed", type=int, default=EVAL_SEED0)
+    ap.add_argument("--sweep-csv", default=None)
+    ap.add_argument("--plots", default=None, help="folder for the episode plot")
+    args = ap.parse_args(argv)
+    kw = parse_kv(args.env_kwargs)
+    if args.backend:
+        kw["backend"] = args.backend
+    if args.episodes < 1:
+        raise SystemExit(f"--episodes {args.episodes} must be at least 1")
+    pols = default_policies(args.model, args.sweep_csv)
+    res = evaluate(pols, kw, args.episodes, args.seed)
+    print(format_table(res))
+    if args.json:
+        write_json(args.json, {"env_kwargs": kw, "seed0": args.seed, "results": res})
+    if args.plots:
+        show = [p for p in pols if not isinstance(p, RandomPolicy)][:2]
+        print(plot_episode(kw, show, args.seed, Path(args.plots) / "episode.png"))
+
+
+if __name__ == "__main__":
+    main()

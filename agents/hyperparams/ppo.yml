@@ -1,0 +1,19 @@
+# PPO hyperparameters for ShovelSoil-v0 (DEM backend), in rl-baselines3-zoo's format:
+#   python -m rl_zoo3.train --algo ppo --env ShovelSoil-v0 --gym-packages shovel_env \
+#       --conf-file agents/hyperparams/ppo.yml
+# train.py reads the same file. The default budget is sized for a 2-core laptop run of
+# under 20 minutes (see README); the headline setting is n_timesteps: 2e5.
+ShovelSoil-v0:
+  n_envs: 2
+  n_timesteps: !!float 2048
+  policy: 'MlpPolicy'
+  normalize: true
+  n_steps: 256
+  batch_size: 64
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]))"

@@ -1,0 +1,128 @@
+"""Grid sweep of constant policies: the best constant operating point of the env.
+
+    python -m agents.sweep --out runs/sweep.csv [--backend dem] [--forward 0.1 0.45 8]
+        [--shaft 65 165 6] [--episodes 2] [--env-kwargs key=value ...]
+
+Resumable: points already in the CSV are skipped, and the CSV is rewritten whole after
+each new point (never half-written). Columns: forward_mps, shaft_rpm, episodes,
+return_mean, return_ci_lo, return_ci_hi, torque_peak_Nm, bending_peak_Nm, time_s,
+depth_mm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from agents.evaluate import EVAL_SEED0, parse_kv, run_episode, summarise
+from agents.policies import ConstantPolicy
+from shovel_env._io import write_text
+
+COLUMNS = (
+    "forward_mps",
+    "shaft_rpm",
+    "episodes",
+    "return_mean",
+    "return_ci_lo",
+    "return_ci_hi",
+    "torque_peak_Nm",
+    "bending_peak_Nm",
+    "time_s",
+    "depth_mm",
+)
+
+
+def read_rows(path: Path) -> list[dict[str, str]]:
+    """Rows already in the CSV (none if it does not exist)."""
+    if not path.exists():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def write_rows(path: Path, rows: list[dict]) -> None:
+    """Write the whole CSV atomically."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r[k] for k in COLUMNS})
+    write_text(path, buf.getvalue())
+
+
+def sweep(
+    out: Path,
+    forward: np.ndarray,
+    shaft: np.ndarray,
+    env_kwargs: dict,
+    episodes: int,
+    seed0: int = EVAL_SEED0,
+) -> list[dict]:
+    """Evaluate every grid point not yet in ``out``; returns all rows."""
+    import gymnasium as gym
+
+    import shovel_env  # noqa: F401
+
+    rows = read_rows(out)
+    done = {(round(float(r["forward_mps"]), 6), round(float(r["shaft_rpm"]), 6)) for r in rows}
+    env = gym.make("ShovelSoil-v0", **env_kwargs)
+    for v in forward:
+        for n in shaft:
+            key = (round(float(v), 6), round(float(n), 6))
+            if key in done:
+                continue
+            pol = ConstantPolicy(v, n)
+            s = summarise([run_episode(env, pol, seed0 + k) for k in range(episodes)])
+            rows.append(
+                {
+                    "forward_mps": key[0],
+                    "shaft_rpm": key[1],
+                    "episodes": episodes,
+                    "return_mean": s["return_mean"],
+                    "return_ci_lo": s["return_ci95"][0],
+                    "return_ci_hi": s["return_ci95"][1],
+                    "torque_peak_Nm": s["torque_peak_Nm"],
+                    "bending_peak_Nm": s["bending_peak_Nm"],
+                    "time_s": s["time_s"],
+                    "depth_mm": s["depth_mm"],
+                }
+            )
+            write_rows(out, rows)
+            print(f"{v:.3f} m/s {n:.1f} r/min: return {s['return_mean']:.2f}", file=sys.stderr)
+    env.close()
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(description="grid sweep of constant policies")
+    ap.add_argument("--out", type=Path, default=Path("runs/sweep.csv"))
+    ap.add_argument("--backend", default="dem", choices=["dem", "regression"])
+    ap.add_argument(
+        "--forward", nargs=3, type=float, default=[0.1, 0.45, 8], metavar=("MIN", "MAX", "N")
+    )
+    ap.add_argument(
+        "--shaft", nargs=3, type=float, default=[65, 165, 6], metavar=("MIN", "MAX", "N")
+    )
+    ap.add_argument("--episodes", type=int, default=2)
+    ap.add_argument("--env-kwargs", nargs="*", default=None)
+    args = ap.parse_args(argv)
+    kw = parse_kv(args.env_kwargs)
+    kw["backend"] = args.backend
+    fwd = np.linspace(args.forward[0], args.forward[1], int(args.forward[2]))
+    sh = np.linspace(args.shaft[0], args.shaft[1], int(args.shaft[2]))
+    rows = sweep(args.out, fwd, sh, kw, args.episodes)
+    best = max(rows, key=lambda r: float(r["return_mean"]))
+    print(
+        f"best constant: {float(best['forward_mps']):.3f} m/s, "
+        f"{float(best['shaft_rpm']):.1f} r/min, return {float(best['return_mean']):.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()

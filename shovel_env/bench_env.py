@@ -1,0 +1,111 @@
+"""Benchmark the coupled environment: env steps per second, simulated-to-wall ratio.
+
+    python -m shovel_env.bench_env [--json] [--steps 60] [--repeats 3]
+
+Default env (DEM backend, 3.5 m bin, soil variation 0.15), one process, one numba thread
+(``NUMBA_NUM_THREADS=1``), a constant action at 0.45 m/s and 140 r/min from the start of
+the bin, so the steps include cutting. Prints the median over repeats of: env steps per
+second, simulated seconds per wall second, ``reset()`` time with the bed template cached,
+and the share of a coupled step spent in the pymunk linkage and in the DEM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+
+
+def run(steps: int = 60, repeats: int = 3, backend: str = "dem") -> dict:
+    """Measure; returns the figures."""
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    import gymnasium as gym
+
+    import shovel_env  # noqa: F401
+    from shovel_env.linkage import Linkage
+
+    env = gym.make("ShovelSoil-v0", backend=backend)
+    env.reset(seed=0)  # builds or loads the bed template, compiles the kernels
+    u = env.unwrapped
+    act = u.setpoints_to_action(0.45, 140.0)
+    for _ in range(3):
+        env.step(act)
+    acc = {"linkage": 0.0, "dem": 0.0}
+    orig_step = Linkage.step
+
+    def timed_step(self, dt_s):
+        t = time.perf_counter()
+        orig_step(self, dt_s)
+        acc["linkage"] += time.perf_counter() - t
+
+    rates, ratios, resets, link_share, dem_share = [], [], [], [], []
+    for rep in range(repeats):
+        t = time.perf_counter()
+        env.reset(seed=rep + 1)
+        resets.append(time.perf_counter() - t)
+        sim_advance = None
+        if backend == "dem":
+            s = u.sim.sim
+            sim_advance = s.advance
+
+            def timed_advance(*a, _f=sim_advance, **k):
+                t0 = time.perf_counter()
+                out = _f(*a, **k)
+                acc["dem"] += time.perf_counter() - t0
+                return out
+
+            s.advance = timed_advance
+        Linkage.step = timed_step
+        acc["linkage"] = acc["dem"] = 0.0
+        t = time.perf_counter()
+        sim0 = 0.0
+        info = {}
+        for _ in range(steps):
+            _, _, term, trunc, info = env.step(act)
+            if term or trunc:
+                break
+        wall = time.perf_counter() - t
+        Linkage.step = orig_step
+        if sim_advance is not None:
+            del u.sim.sim.advance
+        simulated = info["sim_time_s"] - sim0
+        rates.append(steps / wall)
+        ratios.append(simulated / wall)
+        link_share.append(acc["linkage"] / wall)
+        dem_share.append(acc["dem"] / wall)
+    env.close()
+    return {
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}",
+        "backend": backend,
+        "steps_per_repeat": steps,
+        "repeats": repeats,
+        "env_steps_per_s": statistics.median(rates),
+        "sim_s_per_wall_s": statistics.median(ratios),
+        "reset_s": statistics.median(resets),
+        "linkage_share": statistics.median(link_share),
+        "dem_share": statistics.median(dem_share),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(description="coupled env benchmark")
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--steps", type=int, default=60)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--backend", default="dem", choices=["dem", "regression"])
+    args = ap.parse_args(argv)
+    res = run(args.steps, args.repeats, args.backend)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k:20s} {v:.4g}" if isinstance(v, float) else f"{k:20s} {v}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,120 @@
+"""Agents: the reward keeps the paper's optimum, PPO rediscovers it, the tools run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import shovel_env  # noqa: F401
+from agents.evaluate import evaluate, run_episode
+from agents.policies import ConstantPolicy, LoadFeedbackPolicy, RandomPolicy, SB3Policy
+from agents.sweep import read_rows, sweep
+
+ROOT = Path(__file__).resolve().parent.parent
+REG_65_140 = dict(backend="regression", shaft_speed_range_rpm=(65, 140))
+
+
+def _return(env, v, n) -> float:
+    return run_episode(env, ConstantPolicy(v, n), seed=0)["return"]
+
+
+def test_regression_optimum_is_the_paper_s() -> None:
+    """With the default reward, the best constant policy of the regression backend over the
+    paper's factor ranges (0.1-0.45 m/s, 65-140 r/min) is the paper's optimum."""
+    env = gym.make("ShovelSoil-v0", **REG_65_140)
+    best = _return(env, 0.45, 140.0)
+    grid = [(v, n) for v in (0.1, 0.2, 0.3, 0.4, 0.43, 0.44, 0.45)
+            for n in (65, 90, 115, 130, 135, 138, 140)]
+    for v, n in grid:
+        if (v, n) != (0.45, 140):
+            assert _return(env, v, n) < best, f"({v}, {n}) beats the paper's optimum"
+
+
+def test_sweep_is_resumable_and_whole(tmp_path: Path) -> None:
+    out = tmp_path / "sweep.csv"
+    kw = dict(backend="regression")
+    rows = sweep(out, np.array([0.3, 0.45]), np.array([140.0]), kw, episodes=1)
+    assert len(rows) == 2 and len(read_rows(out)) == 2
+    again = sweep(out, np.array([0.3, 0.45, 0.2]), np.array([140.0]), kw, episodes=1)
+    assert len(again) == 3  # only the new point was run
+    assert [float(r["forward_mps"]) for r in read_rows(out)] == [0.3, 0.45, 0.2]
+
+
+def test_baselines_and_evaluation_structure() -> None:
+    pols = [ConstantPolicy(0.45, 140), LoadFeedbackPolicy(), RandomPolicy(0)]
+    res = evaluate(pols, dict(backend="regression"), episodes=3, progress=False)
+    for name, s in res.items():
+        lo, hi = s["return_ci95"]
+        assert lo <= s["return_mean"] <= hi, name
+        assert s["episodes"] == 3 and s["finished"] == 3
+    # Same seeds for everyone: a constant policy on the regression backend is deterministic.
+    assert res[pols[0].name]["return_ci95"][0] == pytest.approx(res[pols[0].name]["return_mean"])
+
+
+def test_load_feedback_slows_down_under_torque() -> None:
+    env = gym.make("ShovelSoil-v0", backend="regression")
+    env.reset(seed=0)
+    pol = LoadFeedbackPolicy(torque_ref_Nm=100.0, gain_mps_per_Nm=0.002)
+    obs = np.zeros(12, dtype=np.float32)
+    fast = env.unwrapped.action_to_setpoints(pol(obs, env))
+    obs[7] = 2.0  # 200 N m peak: 100 above the reference
+    slow = env.unwrapped.action_to_setpoints(pol(obs, env))
+    assert fast[0] == pytest.approx(0.45)
+    assert slow[0] == pytest.approx(0.45 - 0.2)
+
+
+@pytest.mark.parametrize("backend", ["regression", "dem"])
+def test_train_save_load_evaluate_smoke(tmp_path: Path, backend: str) -> None:
+    """A few hundred steps of PPO on each backend; the saved model and statistics load and
+    drive the env."""
+    import train
+
+    kw = ["bin_length_m=0.6"] if backend == "dem" else []
+    train.main(["--backend", backend, "--timesteps", "256", "--n-envs", "1", "--out",
+                str(tmp_path), "--eval-episodes", "0", "--no-progress", "--env-kwargs", *kw])
+    for name in ("model.zip", "vecnormalize.pkl", "config.json"):
+        assert (tmp_path / name).exists(), name
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    assert cfg["env_kwargs"]["backend"] == backend and cfg["timesteps"] == 256
+    pol = SB3Policy(tmp_path / "model.zip", tmp_path / "vecnormalize.pkl")
+    env_kw = {"backend": backend, **({"bin_length_m": 0.6} if backend == "dem" else {})}
+    res = evaluate([pol], env_kw, episodes=1, progress=False)
+    assert np.isfinite(res["PPO"]["return_mean"])
+
+
+def test_rl_zoo_trains_with_our_hyperparameters(tmp_path: Path) -> None:
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ShovelSoil-v0",
+           "--gym-packages", "shovel_env", "--conf-file",
+           str(ROOT / "agents" / "hyperparams" / "ppo_regression.yml"), "-n", "256",
+           "--log-folder", str(tmp_path), "--eval-freq", "-1", "-params", "n_envs:1"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert list(tmp_path.rglob("ShovelSoil-v0.zip"))
+
+
+def test_ppo_rediscovers_the_paper_optimum(tmp_path: Path) -> None:
+    """Regression backend, shaft range 65-140 r/min, the paper's optimum design: PPO from
+    scratch converges to 0.45 m/s and 140 r/min, within 2 % of each range."""
+    import train
+
+    train.main(["--config", str(ROOT / "agents" / "hyperparams" / "ppo_regression.yml"),
+                "--out", str(tmp_path), "--eval-episodes", "0", "--no-progress"])
+    pol = SB3Policy(tmp_path / "model.zip", tmp_path / "vecnormalize.pkl")
+    env = gym.make("ShovelSoil-v0", **REG_65_140)
+    obs, _ = env.reset(seed=123)
+    sets = []
+    for _ in range(60):
+        a = np.clip(pol(obs, env), -1, 1)
+        sets.append(env.unwrapped.action_to_setpoints(a))
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            break
+    v, n = np.array(sets[10:]).mean(axis=0)  # after the drives have settled
+    assert abs(v - 0.45) <= 0.02 * (0.45 - 0.1)
+    assert abs(n - 140.0) <= 0.02 * (140.0 - 65.0)
