@@ -34,6 +34,13 @@ njit_serial = numba.njit(cache=True, fastmath=FASTMATH_FLAGS, error_model="numpy
 #: off because it multiplies compile time).
 njit_inline = njit_serial
 
+#: Per-particle / per-pair helper called from the loops of both the serial and the parallel
+#: kernels: inlined at numba IR level, because a call with array arguments that LLVM does
+#: not inline costs tens of nanoseconds (measured: the half kick 7 -> 54 us per substep).
+njit_always_inline = numba.njit(
+    cache=True, fastmath=FASTMATH_FLAGS, error_model="numpy", inline="always"
+)
+
 #: Kernel that may use ``prange`` over chunks (serial when ``PARALLEL`` is off).
 njit_parallel = numba.njit(
     cache=True, fastmath=FASTMATH_FLAGS, error_model="numpy", parallel=PARALLEL

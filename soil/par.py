@@ -20,6 +20,8 @@ buffers with the walls and the second half kick.
 
 from __future__ import annotations
 
+import numpy as np
+
 from ._jit import njit_parallel, njit_serial, prange
 from .layout import (
     C_ERR,
@@ -35,12 +37,23 @@ from .layout import (
     II,
     IM,
     MOVED,
+    P_AL_ST,
+    P_BIN_L,
+    P_E_ST,
+    P_ETA_R,
+    P_FLOOR,
+    P_G_ST,
     P_GX,
     P_GY,
     P_LDAMP,
+    P_MU_ST,
+    P_MUR_ST,
     P_SKIN,
     P_SLEEP,
     P_SLEEP_EVERY,
+    P_WALL_F,
+    P_WALL_L,
+    P_WALL_R,
     TH,
     TQ,
     VX,
@@ -48,21 +61,21 @@ from .layout import (
     XR,
     YR,
     M,
+    R,
     W,
     X,
     Y,
 )
 from .step import (
+    _wall,
     bond_range,
     count_breaks,
-    kick_one,
     pair_range,
     place_tools,
     rebuild,
     refresh_active,
     sleep_update,
     tool_forces,
-    wall_one,
 )
 
 
@@ -114,7 +127,20 @@ def _pairs_bonds(P, Q, pair_ij, pair_h, act_pair, npair, bond_ij, bond_p, bond_f
 @njit_parallel
 def _sum_walls_kick(P, wall_h, act_p, nact, prm, dt, ldamp, buf, nch):
     """Chunk buffers added (in chunk order), walls, second half kick. Returns the number of
-    particles with a non-finite state."""
+    particles with a non-finite state. (The wall and kick bodies repeat those of
+    :func:`soil.step.wall_forces` and :func:`soil.step.kick`: a per-particle helper call
+    with array arguments is not inlined by LLVM and costs more than the work.)"""
+    e_s = prm[P_E_ST]
+    g_s = prm[P_G_ST]
+    mu = prm[P_MU_ST]
+    mur = prm[P_MUR_ST]
+    al = prm[P_AL_ST]
+    eta = prm[P_ETA_R]
+    floor = prm[P_FLOOR]
+    length = prm[P_BIN_L]
+    use_f = prm[P_WALL_F] != 0.0
+    use_l = prm[P_WALL_L] != 0.0
+    use_r = prm[P_WALL_R] != 0.0
     nbad = 0
     for k in prange(nact):
         i = act_p[k]
@@ -122,8 +148,39 @@ def _sum_walls_kick(P, wall_h, act_p, nact, prm, dt, ldamp, buf, nch):
             P[i, FX] += buf[c, i, 0]
             P[i, FY] += buf[c, i, 1]
             P[i, TQ] += buf[c, i, 2]
-        wall_one(P, wall_h, i, prm, dt)
-        if not kick_one(P, i, dt, ldamp):
+        r = P[i, R]
+        if use_f:
+            gap = P[i, Y] - floor
+            if gap < r:
+                _wall(P, wall_h, i, 0, r - gap, 0.0, -1.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+            else:
+                wall_h[i, 0] = 0.0
+                wall_h[i, 1] = 0.0
+        if use_l:
+            gap = P[i, X]
+            if gap < r:
+                _wall(P, wall_h, i, 1, r - gap, -1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+            else:
+                wall_h[i, 2] = 0.0
+                wall_h[i, 3] = 0.0
+        if use_r:
+            gap = length - P[i, X]
+            if gap < r:
+                _wall(P, wall_h, i, 2, r - gap, 1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+            else:
+                wall_h[i, 4] = 0.0
+                wall_h[i, 5] = 0.0
+        fx = P[i, FX]
+        fy = P[i, FY]
+        tq = P[i, TQ]
+        if ldamp > 0.0:
+            fx -= ldamp * abs(fx) * np.sign(P[i, VX])
+            fy -= ldamp * abs(fy) * np.sign(P[i, VY])
+            tq -= ldamp * abs(tq) * np.sign(P[i, W])
+        P[i, VX] += 0.5 * dt * fx * P[i, IM]
+        P[i, VY] += 0.5 * dt * fy * P[i, IM]
+        P[i, W] += 0.5 * dt * tq * P[i, II]
+        if not (np.isfinite(P[i, X]) and np.isfinite(P[i, Y]) and np.isfinite(P[i, VX])):
             nbad += 1
     return nbad
 

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit_serial
+from ._jit import njit_always_inline, njit_serial
 from .grid import bin_particles, build_pairs_moved
 from .laws import hertz_mindlin
 from .layout import (
@@ -267,7 +267,7 @@ def pair_constants(P, pair_ij, pair_h, npair, prm):
         pair_h[p, PC_AR] = 2.0 * eta * math.sqrt(iroll * br)
 
 
-@njit_serial
+@njit_always_inline
 def _pair_law(P, pair_h, p, i, j, e43, g8, mu, mur, dt):
     """Soil-soil Hertz-Mindlin + EPSD law of pair p (the equations of soil.laws with the
     per-pair constants of :func:`pair_constants`). Updates the histories and returns
@@ -595,59 +595,43 @@ def _wall(P, wall_h, i, slot, delta, nx, ny, ai, e_s, g_s, mu, mur, al, eta, dt)
 
 
 @njit_serial
-def wall_one(P, wall_h, i, prm, dt):
-    """Bin floor (y = P_FLOOR) and end walls (x = 0, x = P_BIN_L) on particle i."""
+def wall_forces(P, wall_h, act_p, nact, prm, dt):
+    """Bin floor (y = P_FLOOR) and end walls (x = 0, x = P_BIN_L), soil-steel laws."""
     e_s = prm[P_E_ST]
     g_s = prm[P_G_ST]
     mu = prm[P_MU_ST]
     mur = prm[P_MUR_ST]
     al = prm[P_AL_ST]
     eta = prm[P_ETA_R]
-    r = P[i, R]
-    if prm[P_WALL_F] != 0.0:
-        gap = P[i, Y] - prm[P_FLOOR]
-        if gap < r:
-            _wall(P, wall_h, i, 0, r - gap, 0.0, -1.0, gap, e_s, g_s, mu, mur, al, eta, dt)
-        else:
-            wall_h[i, 0] = 0.0
-            wall_h[i, 1] = 0.0
-    if prm[P_WALL_L] != 0.0:
-        gap = P[i, X]
-        if gap < r:
-            _wall(P, wall_h, i, 1, r - gap, -1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
-        else:
-            wall_h[i, 2] = 0.0
-            wall_h[i, 3] = 0.0
-    if prm[P_WALL_R] != 0.0:
-        gap = prm[P_BIN_L] - P[i, X]
-        if gap < r:
-            _wall(P, wall_h, i, 2, r - gap, 1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
-        else:
-            wall_h[i, 4] = 0.0
-            wall_h[i, 5] = 0.0
-
-
-@njit_serial
-def wall_forces(P, wall_h, act_p, nact, prm, dt):
-    """Bin floor (y = P_FLOOR) and end walls (x = 0, x = P_BIN_L), soil-steel laws."""
+    floor = prm[P_FLOOR]
+    length = prm[P_BIN_L]
+    use_f = prm[P_WALL_F] != 0.0
+    use_l = prm[P_WALL_L] != 0.0
+    use_r = prm[P_WALL_R] != 0.0
     for k in range(nact):
-        wall_one(P, wall_h, act_p[k], prm, dt)
-
-
-@njit_serial
-def kick_one(P, i, dt, local_damping):
-    """Second half kick of particle i; False when its state is not finite."""
-    fx = P[i, FX]
-    fy = P[i, FY]
-    tq = P[i, TQ]
-    if local_damping > 0.0:
-        fx -= local_damping * abs(fx) * np.sign(P[i, VX])
-        fy -= local_damping * abs(fy) * np.sign(P[i, VY])
-        tq -= local_damping * abs(tq) * np.sign(P[i, W])
-    P[i, VX] += 0.5 * dt * fx * P[i, IM]
-    P[i, VY] += 0.5 * dt * fy * P[i, IM]
-    P[i, W] += 0.5 * dt * tq * P[i, II]
-    return np.isfinite(P[i, X]) and np.isfinite(P[i, Y]) and np.isfinite(P[i, VX])
+        i = act_p[k]
+        r = P[i, R]
+        if use_f:
+            gap = P[i, Y] - floor
+            if gap < r:
+                _wall(P, wall_h, i, 0, r - gap, 0.0, -1.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+            else:
+                wall_h[i, 0] = 0.0
+                wall_h[i, 1] = 0.0
+        if use_l:
+            gap = P[i, X]
+            if gap < r:
+                _wall(P, wall_h, i, 1, r - gap, -1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+            else:
+                wall_h[i, 2] = 0.0
+                wall_h[i, 3] = 0.0
+        if use_r:
+            gap = length - P[i, X]
+            if gap < r:
+                _wall(P, wall_h, i, 2, r - gap, 1.0, 0.0, gap, e_s, g_s, mu, mur, al, eta, dt)
+            else:
+                wall_h[i, 4] = 0.0
+                wall_h[i, 5] = 0.0
 
 
 @njit_serial
@@ -658,7 +642,18 @@ def kick(P, act_p, nact, dt, local_damping):
     """
     ok = True
     for k in range(nact):
-        if not kick_one(P, act_p[k], dt, local_damping):
+        i = act_p[k]
+        fx = P[i, FX]
+        fy = P[i, FY]
+        tq = P[i, TQ]
+        if local_damping > 0.0:
+            fx -= local_damping * abs(fx) * np.sign(P[i, VX])
+            fy -= local_damping * abs(fy) * np.sign(P[i, VY])
+            tq -= local_damping * abs(tq) * np.sign(P[i, W])
+        P[i, VX] += 0.5 * dt * fx * P[i, IM]
+        P[i, VY] += 0.5 * dt * fy * P[i, IM]
+        P[i, W] += 0.5 * dt * tq * P[i, II]
+        if not (np.isfinite(P[i, X]) and np.isfinite(P[i, Y]) and np.isfinite(P[i, VX])):
             ok = False
     return ok
 

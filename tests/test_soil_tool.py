@@ -59,12 +59,12 @@ def test_force_scales_with_width(bed):
     np.testing.assert_allclose(out[1], 2 * out[0], rtol=1e-12)  # same slab, twice the width
 
 
-SLEEP_SEEDS = (0, 1, 2, 3)
+SLEEP_SEEDS = (0, 1, 2, 3, 4, 5)
 
 
 def test_sleeping_agrees_with_all_awake(bed, tmp_path_factory):
     # Granular flow is chaotic: single trajectories diverge, so the comparison is on the
-    # quantities the env uses, and over an ensemble of beds (seeds 0-3): one cut is below
+    # quantities the env uses, and over an ensemble of beds (seeds 0-5): one cut is below
     # the noise floor of its own mean force. Measured on seeds 0-2, two ALL-AWAKE runs that
     # differ only in round-off (fastmath on and off) gave mean forces 10 %, 1 % and 24 %
     # apart and column-count L1 differences of 8.6 %, 5.0 % and 5.8 % (docs/soil.md), so
