@@ -29,8 +29,11 @@ def test_regression_optimum_is_the_paper_s() -> None:
     paper's factor ranges (0.1-0.45 m/s, 65-140 r/min) is the paper's optimum."""
     env = gym.make("ShovelSoil-v0", **REG_65_140)
     best = _return(env, 0.45, 140.0)
-    grid = [(v, n) for v in (0.1, 0.2, 0.3, 0.4, 0.43, 0.44, 0.45)
-            for n in (65, 90, 115, 130, 135, 138, 140)]
+    grid = [
+        (v, n)
+        for v in (0.1, 0.2, 0.3, 0.4, 0.43, 0.44, 0.45)
+        for n in (65, 90, 115, 130, 135, 138, 140)
+    ]
     for v, n in grid:
         if (v, n) != (0.45, 140):
             assert _return(env, v, n) < best, f"({v}, {n}) beats the paper's optimum"
@@ -76,8 +79,23 @@ def test_train_save_load_evaluate_smoke(tmp_path: Path, backend: str) -> None:
     import train
 
     kw = ["bin_length_m=0.6"] if backend == "dem" else []
-    train.main(["--backend", backend, "--timesteps", "256", "--n-envs", "1", "--out",
-                str(tmp_path), "--eval-episodes", "0", "--no-progress", "--env-kwargs", *kw])
+    train.main(
+        [
+            "--backend",
+            backend,
+            "--timesteps",
+            "256",
+            "--n-envs",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--eval-episodes",
+            "0",
+            "--no-progress",
+            "--env-kwargs",
+            *kw,
+        ]
+    )
     for name in ("model.zip", "vecnormalize.pkl", "config.json"):
         assert (tmp_path / name).exists(), name
     cfg = json.loads((tmp_path / "config.json").read_text())
@@ -89,10 +107,27 @@ def test_train_save_load_evaluate_smoke(tmp_path: Path, backend: str) -> None:
 
 
 def test_rl_zoo_trains_with_our_hyperparameters(tmp_path: Path) -> None:
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ShovelSoil-v0",
-           "--gym-packages", "shovel_env", "--conf-file",
-           str(ROOT / "agents" / "hyperparams" / "ppo_regression.yml"), "-n", "256",
-           "--log-folder", str(tmp_path), "--eval-freq", "-1", "-params", "n_envs:1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "rl_zoo3.train",
+        "--algo",
+        "ppo",
+        "--env",
+        "ShovelSoil-v0",
+        "--gym-packages",
+        "shovel_env",
+        "--conf-file",
+        str(ROOT / "agents" / "hyperparams" / "ppo_regression.yml"),
+        "-n",
+        "256",
+        "--log-folder",
+        str(tmp_path),
+        "--eval-freq",
+        "-1",
+        "-params",
+        "n_envs:1",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert list(tmp_path.rglob("ShovelSoil-v0.zip"))
@@ -103,18 +138,31 @@ def test_ppo_rediscovers_the_paper_optimum(tmp_path: Path) -> None:
     scratch converges to 0.45 m/s and 140 r/min, within 2 % of each range."""
     import train
 
-    train.main(["--config", str(ROOT / "agents" / "hyperparams" / "ppo_regression.yml"),
-                "--out", str(tmp_path), "--eval-episodes", "0", "--no-progress"])
+    train.main(
+        [
+            "--config",
+            str(ROOT / "agents" / "hyperparams" / "ppo_regression.yml"),
+            "--out",
+            str(tmp_path),
+            "--eval-episodes",
+            "0",
+            "--no-progress",
+        ]
+    )
     pol = SB3Policy(tmp_path / "model.zip", tmp_path / "vecnormalize.pkl")
     env = gym.make("ShovelSoil-v0", **REG_65_140)
     obs, _ = env.reset(seed=123)
     sets = []
-    for _ in range(60):
+    while True:
         a = np.clip(pol(obs, env), -1, 1)
-        sets.append(env.unwrapped.action_to_setpoints(a))
+        progress = float(obs[11])
         obs, _, term, trunc, _ = env.step(a)
+        # While the knife works the bin: before it, and once its rear reach has nearly left
+        # the bin, the speeds change nothing the reward sees.
+        if 0.1 < progress < 0.9:
+            sets.append(env.unwrapped.action_to_setpoints(a))
         if term or trunc:
             break
-    v, n = np.array(sets[10:]).mean(axis=0)  # after the drives have settled
+    v, n = np.array(sets).mean(axis=0)
     assert abs(v - 0.45) <= 0.02 * (0.45 - 0.1)
     assert abs(n - 140.0) <= 0.02 * (140.0 - 65.0)
