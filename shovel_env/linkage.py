@@ -420,17 +420,9 @@ class Linkage:
         forces, ``moments_Nm`` (k,) couples. They move with the body until replaced.
         """
         p = np.asarray(points_m, dtype=float).reshape(-1, 2)
-        f = np.asarray(forces_N, dtype=float).reshape(-1, 2)
-        m = np.asarray(moments_Nm, dtype=float).reshape(-1)
-        if not (len(p) == len(f) == len(m)):
-            raise ValueError(
-                f"points_m, forces_N, moments_Nm have {len(p)}, {len(f)}, {len(m)} rows; "
-                f"they must match"
-            )
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
-            raise ValueError(f"distributed load {name!r} contains NaN or inf")
-        self._loads[name] = (self._world_to_rod(p), f, m)
-        self._flatten_loads()
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f"distributed load {name!r}: points_m contain NaN or inf")
+        self.set_body_loads(name, self._world_to_rod(p), forces_N, moments_Nm)
 
     def set_body_loads(
         self, name: str, points_local_m: np.ndarray, forces_N: np.ndarray, moments_Nm: np.ndarray
@@ -444,8 +436,8 @@ class Linkage:
             raise ValueError(
                 f"points_local_m, forces_N, moments_Nm have {len(p)}, {len(f)}, {len(m)} rows"
             )
-        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
-            raise ValueError(f"body load {name!r} contains NaN or inf")
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
+            raise ValueError(f"load {name!r} contains NaN or inf")
         self._loads[name] = (p, f, m)
         self._flatten_loads()
 
