@@ -11,14 +11,13 @@ Flags: ``--backend``, ``--timesteps``, ``--n-envs``, ``--seed``, ``--out``,
 configuration), ``eval.json`` (the comparison), checkpoints, the best model of the
 ``EvalCallback`` (held-out seeds) and TensorBoard logs (``tb/``).
 
-Each worker process runs one numba thread (``NUMBA_NUM_THREADS=1``): on a 2-core machine
-the parallel environments already use both cores.
+Each environment's soil runs one numba thread (``ShovelSoilEnv`` asks ``soil.SoilSim`` for
+``threads=1``): on a 2-core machine the parallel environments already use both cores.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -64,7 +63,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--eval-freq", type=int, default=None, help="env steps between evals")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
     from agents.evaluate import EVAL_SEED0, default_policies, evaluate, format_table, parse_kv
 

@@ -16,12 +16,14 @@ import json
 import os
 import platform
 import statistics
+import sys
 import time
 
 
 def run(steps: int = 60, repeats: int = 3, backend: str = "dem") -> dict:
     """Measure; returns the figures."""
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    if "numba" not in sys.modules:  # the variable only counts before numba's import
+        os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     import gymnasium as gym
 
     import shovel_env  # noqa: F401
