@@ -7,6 +7,10 @@ on a crank circle of radius 0.15 m at 165 r/min (tip speed ~2.6 m/s) about a cen
 out of the soil): it dips ~0.16 m deep once per turn. One :meth:`SoilSim.advance` call
 per 1 ms multibody step.
 
+``threads=2`` runs the parallel driver (:mod:`soil.par`); its barriers make it very sensitive
+to other processes on the same cores, so the load averages at the start and the end are
+reported, and the process CPU time beside the wall time.
+
 Reported (medians of ``--repeats`` runs): particle-steps per second counting every
 particle of the bed (sleepers are advanced in time too) and counting awake particles
 only, wall seconds per simulated second, the same with all particles awake, the
@@ -69,6 +73,7 @@ def run_cut(bed, duration_s: float, sleep: bool, threads: int) -> dict:
     awake = 0
     nsub = 0
     fmax = 0.0
+    c0 = time.process_time()
     t0 = time.perf_counter()
     for k in range(n):
         pose, vel = crank_pose(k * STEP_S)
@@ -77,8 +82,10 @@ def run_cut(bed, duration_s: float, sleep: bool, threads: int) -> dict:
         nsub += loads.n_substeps
         fmax = max(fmax, float(np.hypot(*loads.total_force_N[0])))
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     return {
         "wall_s": wall,
+        "cpu_s": cpu,
         "sim_s": duration_s,
         "substeps": nsub,
         "particle_steps_per_s": bed.n_particles * nsub / wall,
@@ -89,6 +96,26 @@ def run_cut(bed, duration_s: float, sleep: bool, threads: int) -> dict:
         "peak_force_N": fmax,
         "rebuilds": sim.n_rebuilds,
     }
+
+
+def setup_times(bed, repeats: int = 5) -> dict:
+    """Seconds to construct a SoilSim on the (cached) bed, to reset() it, and to reset it
+    with a new variation field (medians)."""
+    tool = Tool(**KNIFE)
+    cons, res, resv = [], [], []
+    for k in range(repeats):
+        t = time.perf_counter()
+        sim = SoilSim(bed, tools=[tool], threads=1)
+        cons.append(time.perf_counter() - t)
+        sim.advance(STEP_S, *crank_pose(0.0))
+        t = time.perf_counter()
+        sim.reset()
+        res.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        sim.reset(variation=0.2, rng=k)
+        resv.append(time.perf_counter() - t)
+    return {"construct_s": float(np.median(cons)), "reset_s": float(np.median(res)),
+            "reset_new_variation_s": float(np.median(resv))}
 
 
 def profile_split(bed, duration_s: float) -> dict:
@@ -244,7 +271,11 @@ def main(argv: list[str] | None = None) -> int:
     bed = build_bed(p, length_m=3.5, depth_m=0.2, seed=0, verbose=True)
     log(f"[bench] bed {bed.n_particles} particles, {bed.n_bonds} bonds "
         f"({'cache' if bed.from_cache else 'built'}, {time.perf_counter() - t:.1f} s)")
+    load0 = os.getloadavg()
     run_cut(bed, 0.01, True, 1)  # compile / warm up
+    run_cut(bed, 0.01, True, 2)  # the parallel driver too (compiled on first use)
+    setup = setup_times(bed)
+    log(f"[bench] setup {setup}")
     runs = {}
     for label, sleep, th in (("sleep_1t", True, 1), ("sleep_2t", True, 2), ("awake_1t", False, 1)):
         dur = a.duration if sleep else min(a.duration, 0.3)
@@ -276,6 +307,8 @@ def main(argv: list[str] | None = None) -> int:
                     "cpus": os.cpu_count(), "python": platform.python_version(),
                     "numba": numba.__version__, "numpy": np.__version__},
         "bed_build_s": bed.build_time_s,
+        "setup": setup,
+        "load_average_1_5_15_min": {"start": list(load0), "end": list(os.getloadavg())},
     }
     if not a.no_baseline:
         try:

@@ -99,8 +99,11 @@ NPRM = 33
     C_LATE_WAKE,
     C_NWAKE,
     C_NSLEEP,
-) = range(13)
-NCNT = 13
+    C_SWAP,
+) = range(14)
+NCNT = 14
+# C_SWAP: 1 when the driver's last rebuild left the pair list in the new_ij / new_h buffers
+# (the driver swaps the two buffers instead of copying; SoilSim swaps the attributes)
 
 ERR_PAIR_CAPACITY = 1
 ERR_NONFINITE = 2

@@ -31,6 +31,7 @@ from .layout import (
     C_NPAIR,
     C_REFRESH,
     C_STEP,
+    C_SWAP,
     ERR_NONFINITE,
     FX,
     FY,
@@ -73,6 +74,7 @@ from .step import (
     pair_range,
     place_tools,
     rebuild,
+    rebuild_into,
     refresh_active,
     sleep_update,
     tool_forces,
@@ -197,6 +199,7 @@ def advance_kernel_par(
     """
     n = P.shape[0]
     nch = buf.shape[0]
+    cnt[C_SWAP] = 0  # as in soil.step.advance_kernel: rebuilds swap the pair buffers
     half_skin2 = (0.5 * prm[P_SKIN]) ** 2
     gx = prm[P_GX]
     gy = prm[P_GY]
@@ -213,10 +216,12 @@ def advance_kernel_par(
     for k in range(nsub):
         n_far = _kick_drift_reset(P, Q, act_p, cnt[C_NACT_P], dt, half_skin2, gx, gy, buf, nch)
         if n_far > 0:
-            rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij,
-                    new_h, tmp_ij, row, cnt)
-            if cnt[C_ERR] != 0:
+            if not rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
+                                new_ij, new_h, tmp_ij, row, cnt):
                 return cnt[C_ERR]
+            pair_ij, new_ij = new_ij, pair_ij
+            pair_h, new_h = new_h, pair_h
+            cnt[C_SWAP] = 1 - cnt[C_SWAP]
         if cnt[C_REFRESH] != 0:
             # the awake set only changes at the end of a substep, so the forces just reset
             # belong to the same particles

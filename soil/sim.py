@@ -23,7 +23,7 @@ WAKE_DISTANCE_M = 0.06
 SLEEP_CHECKS = 20
 SLEEP_EVERY_SUBSTEPS = 5
 #: Verlet skin as a fraction of the mean radius.
-SKIN_FRACTION = 0.5
+SKIN_FRACTION = 0.75
 #: Pair-list capacity per particle (half list; a dense plane packing has about 3).
 PAIRS_PER_PARTICLE = 8
 #: Height of the neighbour grid above the soil surface (m); higher particles are clamped
@@ -354,6 +354,11 @@ class SoilSim:
             err = advance_kernel_par(*args, self._buf)
         else:
             err = advance_kernel(*args)
+        if self.cnt[L.C_SWAP]:
+            # the kernel left the pair list in the other buffer pair (it swaps, not copies)
+            self.pair_ij, self.new_ij = self.new_ij, self.pair_ij
+            self.pair_h, self.new_h = self.new_h, self.pair_h
+            self.cnt[L.C_SWAP] = 0
         self.time_s += duration_s
         if err:
             self._check_error()

@@ -60,6 +60,7 @@ from .layout import (
     C_NWAKE,
     C_REFRESH,
     C_STEP,
+    C_SWAP,
     ERR_NONFINITE,
     ERR_PAIR_CAPACITY,
     FX,
@@ -169,9 +170,10 @@ def refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, c
 
 
 @njit_serial
-def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
-            tmp_ij, row, cnt):
-    """Re-bin particles and rebuild the pair list, carrying the contact histories over.
+def rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij,
+                 new_h, tmp_ij, row, cnt):
+    """Re-bin particles and build the pair list from ``pair_ij``/``pair_h`` into
+    ``new_ij``/``new_h``, carrying the contact histories over. Returns False on error.
 
     The search runs from the particles flagged ``Q[:, MOVED]`` only
     (:func:`soil.grid.build_pairs_moved`, same list as a full search); the flags are
@@ -182,17 +184,27 @@ def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_
                           cnt[C_NPAIR], new_ij, new_h, tmp_ij, row)
     if k == -1:
         cnt[C_ERR] = ERR_PAIR_CAPACITY
+        return False
+    cnt[C_NPAIR] = k
+    pair_constants(P, new_ij, new_h, k, prm)
+    cnt[C_NREBUILD] += 1
+    cnt[C_REFRESH] = 1
+    return True
+
+
+@njit_serial
+def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
+            tmp_ij, row, cnt):
+    """:func:`rebuild_into`, then the new list copied back into ``pair_ij``/``pair_h``."""
+    if not rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
+                        new_ij, new_h, tmp_ij, row, cnt):
         return
     nh = pair_h.shape[1]
-    for p in range(k):
+    for p in range(cnt[C_NPAIR]):
         pair_ij[p, 0] = new_ij[p, 0]
         pair_ij[p, 1] = new_ij[p, 1]
         for c in range(nh):
             pair_h[p, c] = new_h[p, c]
-    cnt[C_NPAIR] = k
-    pair_constants(P, pair_ij, pair_h, k, prm)
-    cnt[C_NREBUILD] += 1
-    cnt[C_REFRESH] = 1
 
 
 # --------------------------------------------------------------------------- phases
@@ -767,6 +779,9 @@ def advance_kernel(
     constant velocities ``tool_q[:, 3:6]``; ``seg_load`` accumulates per-substep loads.
     """
     n = P.shape[0]
+    # the pair list lives in (pair_ij, pair_h) or, after an odd number of rebuilds in this
+    # call, in (new_ij, new_h): a rebuild swaps the two buffers instead of copying
+    cnt[C_SWAP] = 0
     half_skin2 = (0.5 * prm[P_SKIN]) ** 2
     gx = prm[P_GX]
     gy = prm[P_GY]
@@ -775,17 +790,19 @@ def advance_kernel(
     every = max(int(prm[P_SLEEP_EVERY]), 1)
     if cnt[C_NPAIR] < 0:
         rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
-                    tmp_ij, row, cnt)
+                tmp_ij, row, cnt)
         if cnt[C_ERR] != 0:
             return cnt[C_ERR]
     if cnt[C_REFRESH] != 0:
         refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
     for k in range(nsub):
         if kick_drift(P, Q, act_p, cnt[C_NACT_P], dt, half_skin2):
-            rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
-                    tmp_ij, row, cnt)
-            if cnt[C_ERR] != 0:
+            if not rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
+                                new_ij, new_h, tmp_ij, row, cnt):
                 return cnt[C_ERR]
+            pair_ij, new_ij = new_ij, pair_ij
+            pair_h, new_h = new_h, pair_h
+            cnt[C_SWAP] = 1 - cnt[C_SWAP]
         if cnt[C_REFRESH] != 0:
             refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
         place_tools(seg, seg_i, tool_q, (k + 1) * dt, segw)
