@@ -1,0 +1,1069 @@
+"""Validation against the paper: field loads, tillage quality and the uniform design.
+
+    python -m shovel_env.validate --out DIR [--quick] [--seeds N] [--dense-runs N] [--json-only]
+
+writes ``DIR/report.json``, ``DIR/report.md`` and PNG plots (``--json-only``: the JSON
+alone), each file whole or not at all (:mod:`shovel_env._io`). Every run is the DEM env
+``ShovelSoil-v0`` at constant set-points (``env.unwrapped.setpoints_to_action``), uniform
+soil (``soil_variation=0``), the calibrated default soil; the seed enters through
+``reset(seed=...)`` and, because a uniform bin draws nothing from it, also as
+``bed_seed`` (a different deposited bed per seed). Loads are the ``info`` fields users
+see (``shaft_torque_Nm``, ``shaft_torque_peak_Nm``, ``bending_moment_Nm``,
+``bending_moment_peak_Nm``); the per-multibody-step (1 ms) traces of the same quantities
+are recorded from ``env.unwrapped.sim.control_step``'s records for the plots and the
+per-bite peak.
+
+Sections (Gao, Jin, Ai, Sensors 2024, 24, 868; every paper number below is copied into
+this module with its table or section):
+
+1. Field points 0.2 m/s, 90 r/min and 0.3 m/s, 140 r/min (Section 3.1), env default
+   design (crank 155 mm, knife 185 mm, pointed straight: the paper does not state the
+   prototype's crank and knife for the load test; its only stated prototype setting is
+   the optimum of Section 3.3, which is this design). Statistic: see
+   :data:`PAPER_LOAD_STATISTIC`.
+2. Tillage quality at the optimum (Table 4): tilled depth per 10 mm soil column and the
+   per-turn advance (the bite pitch, the paper's "shovel width") over the bin.
+3. The uniform design: the 8 runs of Table 6, the Eq. 13 / 14 regression form refitted to
+   our 8 runs and to a denser Latin-hypercube design of our own, and each model's
+   optimum.
+
+Nothing is fitted to the field data (:data:`FITTED_SCALAR`): every number is a
+prediction of the calibrated soil and the linkage.
+
+Measurement window: the knife's entry is the first control step that breaks a bond
+(``info["bonds_broken"] > 0``); the first ``warmup_turns`` crank turns after it (the
+first bite into the virgin soil face, which stalls the crank at the drive's torque limit)
+are excluded, as the paper's field test used "a stable working area"; the next
+``measure_turns`` turns are measured. If the episode ends first, the report says so
+(``turns_measured`` below ``turns_requested``).
+
+Run time (ESTIMATE, from the ``--quick`` timings on a shared 2-core machine, see the
+report's ``meta.wall_time_s``): the quick run takes about 1-2 min; the full run
+(3 seeds, 5 turns per load point, 3.5 m bins, 8 Table 6 runs x 3 seeds, 40 dense runs,
+full-bin tillage) is estimated at 1.5-3 hours, dominated by the crank stalls of the
+first bites and by the 3.5 m tillage runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shovel_env._io import save_figure, write_json, write_text
+from shovel_env.regression import PAPER_OPTIMUM, TABLE6
+from shovel_env.shapes import SHAPES
+
+# ----------------------------------------------------------------------------- paper numbers
+#: Section 3.1 / FACTS table: (V m/s, N r/min) -> simulated and field shaft torque and
+#: shovel-bar bending moment, N m. The bending moment at 0.2 m/s is the conclusions'
+#: 101.9465 (Section 3.1 repeats the torque 81.1376 there, a typo).
+PAPER_FIELD_POINTS: dict[str, dict[str, float]] = {
+    "0.2mps_90rpm": dict(
+        forward_mps=0.2,
+        shaft_rpm=90.0,
+        torque_sim=95.16,
+        torque_field=101.18,
+        bending_sim=97.02,
+        bending_field=101.95,
+    ),
+    "0.3mps_140rpm": dict(
+        forward_mps=0.3,
+        shaft_rpm=140.0,
+        torque_sim=76.58,
+        torque_field=81.14,
+        bending_sim=82.01,
+        bending_field=86.77,
+    ),
+}
+#: Table 4 (20 field points under the optimised conditions): depth and "shovel width"
+#: (the bite pitch) means, SDs (mm) and stability coefficients (1 - SD / mean).
+PAPER_TILLAGE = dict(
+    depth_mean_mm=102.66,
+    depth_sd_mm=2.1228,
+    depth_stability=0.979322,
+    pitch_mean_mm=193.5,
+    pitch_sd_mm=11.9937,
+    pitch_stability=0.938017,
+)
+#: The design of the field points: the env default (= the paper's optimum design).
+FIELD_DESIGN = dict(crank_length_mm=155.0, shovel_length_mm=185.0, shovel_shape="pointed_straight")
+#: Factor ranges of the optimum search and the dense design: forward speed (m/s) and shaft
+#: speed (r/min) of the machine (Section 2.3), crank and knife lengths of the uniform design
+#: (Section 3.3), mm.
+FACTOR_RANGES = dict(
+    forward_mps=(0.10, 0.45),
+    shaft_rpm=(65.0, 165.0),
+    crank_length_mm=(155.0, 185.0),
+    shovel_length_mm=(185.0, 230.0),
+)
+#: The statistic the paper's field-point figures are taken to be. The paper does not say
+#: (Section 3.1 gives one "torque value" per point read off Figures 25-33, "by filtering
+#: out some errors and sudden anomalies"). We read it as a peak: the same ADAMS
+#: post-processing gives Table 6 explicitly as per-run maxima, of the same magnitude at
+#: similar speeds (71-98 N m at 0.1-0.2 m/s), and filtering out sudden anomalies is what
+#: one does before reading a peak, not a mean. The matching statistic here is the
+#: typical bite peak: the peak |load| of each measured crank turn (1 ms trace), averaged
+#: over the turns. The mean |load| and the window maximum are reported beside it.
+PAPER_LOAD_STATISTIC = "peak"
+#: The one scalar the issue allows to be fitted on the 0.2 m/s, 90 r/min field point:
+#: none is fitted. The soil is the calibrated default and the knife the linkage's own;
+#: fitting a width factor to one field number would hide the disagreements this report
+#: exists to show (``knife_width_mm`` is not an env argument either).
+FITTED_SCALAR: dict[str, Any] = dict(name=None, value=None, reason="nothing fitted")
+
+#: Regression terms of Eq. 13 (torque) and Eq. 14 (bending), 7 coefficients each.
+EQ13_TERMS = ("1", "A1", "A2", "A3", "X1*X4", "X3*X4", "X4^2")
+EQ14_TERMS = ("1", "A1", "A2", "A3", "X3", "X1*X2", "X3*X4")
+EQ13_PAPER = (-378.8148, -54.5744, -89.3959, -13.95364, -0.350879, 0.02060835, -0.00333891)
+EQ14_PAPER = (-256.7248, -61.5872, -104.4889, -10.22914, -0.0907731, -0.388606, 0.01383171)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Sizes of a validation run (see :func:`settings`)."""
+
+    quick: bool
+    seeds: int
+    load_bin_m: float
+    tillage_bin_m: float
+    warmup_turns: int
+    measure_turns: int
+    table6_runs: tuple[int, ...]
+    dense_runs: int
+    dense_seed: int = 20240868
+
+
+def settings(quick: bool, seeds: int | None, dense_runs: int | None) -> Settings:
+    """The run sizes: full (3 seeds, 3.5 m bins, 1 + 4 turns, 8 runs, 40 dense) or quick."""
+    if seeds is not None and (not isinstance(seeds, int) or seeds < 1):
+        raise ValueError(f"--seeds = {seeds!r} must be an integer >= 1")
+    if dense_runs is not None and (not isinstance(dense_runs, int) or dense_runs < 1):
+        raise ValueError(f"--dense-runs = {dense_runs!r} must be an integer >= 1")
+    if quick:
+        return Settings(True, seeds or 1, 1.2, 0.8, 1, 1, (2, 7), dense_runs or 4)
+    return Settings(False, seeds or 3, 3.5, 3.5, 1, 4, tuple(range(1, 9)), dense_runs or 40)
+
+
+# ----------------------------------------------------------------------------- running
+@dataclass
+class Episode:
+    """One constant-speed DEM episode's summary and traces (SI units, loads N m)."""
+
+    forward_mps: float
+    shaft_rpm: float
+    design: dict[str, Any]
+    seed: int
+    turns_requested: int
+    turns_measured: int = 0
+    entered: bool = False
+    entry_time_s: float = math.nan
+    window_s: tuple[float, float] = (math.nan, math.nan)
+    torque_mean: float = math.nan
+    torque_window_peak: float = math.nan
+    torque_bite_peak: float = math.nan
+    torque_peak_incl_first_bite: float = math.nan
+    bending_mean: float = math.nan
+    bending_window_peak: float = math.nan
+    bending_bite_peak: float = math.nan
+    bending_peak_incl_first_bite: float = math.nan
+    depth_columns_mm: list[float] = field(default_factory=list)
+    depth_info_mm: list[float] = field(default_factory=list)
+    pitch_turns_mm: list[float] = field(default_factory=list)
+    pitch_info_mm: list[float] = field(default_factory=list)
+    trace_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trace_torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trace_bending: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    wall_s: float = 0.0
+    steps: int = 0
+
+
+def run_episode(
+    forward_mps: float,
+    shaft_rpm: float,
+    design: dict[str, Any],
+    seed: int,
+    bin_length_m: float,
+    warmup_turns: int,
+    measure_turns: int,
+    whole_bin: bool = False,
+) -> Episode:
+    """One DEM episode at constant set-points (m/s, r/min) with ``design`` (env kwargs).
+
+    Runs until ``warmup_turns + measure_turns`` crank turns after the knife's entry are
+    done (or, with ``whole_bin``, until the bin is tilled); loads from ``info``, per-bite
+    peaks from the 1 ms records. Seeds enter via ``reset(seed=seed)`` and ``bed_seed``.
+    """
+    import gymnasium as gym
+
+    import shovel_env  # noqa: F401  (registers the env)
+
+    t_wall = time.perf_counter()
+    env = gym.make(
+        "ShovelSoil-v0",
+        backend="dem",
+        soil_variation=0.0,
+        bin_length_m=bin_length_m,
+        bed_seed=int(seed),
+        **design,
+    )
+    u = env.unwrapped
+    sim = u.sim
+    records: list[Any] = []
+    inner = sim.control_step
+
+    def recording_step(forward_set: float, shaft_set: float) -> Any:
+        rec = inner(forward_set, shaft_set)
+        records.append(rec)
+        return rec
+
+    sim.control_step = recording_step  # instance attribute: the env calls it unchanged
+    ep = Episode(forward_mps, shaft_rpm, dict(design), int(seed), measure_turns)
+    try:
+        _, info = env.reset(seed=int(seed))
+        action = u.setpoints_to_action(forward_mps, shaft_rpm)
+        ang = [float(sim.link.crank_angle_rad)]
+        xs = [float(info["x_m"])]
+        infos: list[dict[str, Any]] = []
+        entry_k = None
+        need = (warmup_turns + measure_turns) * 2 * math.pi
+        terminated = truncated = False
+        while not (terminated or truncated):
+            _, _, terminated, truncated, info = env.step(action)
+            infos.append(info)
+            ang.append(float(sim.link.crank_angle_rad))
+            xs.append(float(info["x_m"]))
+            if entry_k is None and info["bonds_broken"] > 0:
+                entry_k = len(infos) - 1
+            if not whole_bin and entry_k is not None and ang[-1] - ang[entry_k] >= need:
+                break
+    finally:
+        env.close()
+    ep.steps = len(infos)
+    _summarise(ep, infos, records, np.array(ang), np.array(xs), entry_k, warmup_turns, sim)
+    ep.wall_s = time.perf_counter() - t_wall
+    return ep
+
+
+def _summarise(
+    ep: Episode,
+    infos: list[dict[str, Any]],
+    records: list[Any],
+    ang: np.ndarray,
+    xs: np.ndarray,
+    entry_k: int | None,
+    warmup_turns: int,
+    sim: Any,
+) -> None:
+    n = len(records[0].torque_Nm) if records else 0
+    dt = sim.steps.multibody_dt_s
+    t_end = np.array([r.sim_time_s for r in records])
+    tq = np.concatenate([np.abs(r.torque_Nm) for r in records]) if records else np.zeros(0)
+    bm = np.concatenate([np.abs(r.bending_Nm) for r in records]) if records else np.zeros(0)
+    t = np.concatenate([te - dt * np.arange(n - 1, -1, -1) for te in t_end]) if n else tq
+    ep.trace_t, ep.trace_torque, ep.trace_bending = t, tq, bm
+    for r in records:
+        ep.depth_columns_mm.extend((np.asarray(r.depth_done_m) * 1e3).tolist())
+    if entry_k is None:
+        return
+    ep.entered = True
+    ep.entry_time_s = float(t_end[entry_k] - sim.steps.control_dt_s)
+    # Crank angle at each 1 ms sample, linear between control-step ends (ang[0]: reset).
+    t_nodes = np.concatenate([[t_end[0] - sim.steps.control_dt_s], t_end])
+    ang_t = np.interp(t, t_nodes, ang)
+    a0 = ang[entry_k]  # crank angle at the start of the entry step
+    turn = np.floor((ang_t - a0) / (2 * math.pi)).astype(int)
+    n_full = int(math.floor((ang[-1] - a0) / (2 * math.pi)))
+    t_pk = [float(tq[turn == k].max()) for k in range(warmup_turns, n_full) if np.any(turn == k)]
+    b_pk = [float(bm[turn == k].max()) for k in range(warmup_turns, n_full) if np.any(turn == k)]
+    ep.turns_measured = len(t_pk)
+    # Info-based window: the control steps whose end lies in the measured turns.
+    a_end = ang[1:] - a0
+    win = (a_end > warmup_turns * 2 * math.pi) & (np.arange(len(infos)) >= entry_k)
+    if ep.turns_measured and win.any():
+        w = [infos[i] for i in np.flatnonzero(win)]
+        ep.torque_mean = float(np.mean([i["shaft_torque_Nm"] for i in w]))
+        ep.bending_mean = float(np.mean([i["bending_moment_Nm"] for i in w]))
+        ep.torque_window_peak = float(max(i["shaft_torque_peak_Nm"] for i in w))
+        ep.bending_window_peak = float(max(i["bending_moment_peak_Nm"] for i in w))
+        ep.torque_bite_peak = float(np.mean(t_pk))
+        ep.bending_bite_peak = float(np.mean(b_pk))
+        idx = np.flatnonzero(win)
+        ep.window_s = (float(t_end[idx[0]] - sim.steps.control_dt_s), float(t_end[idx[-1]]))
+    after = infos[entry_k:]
+    ep.torque_peak_incl_first_bite = float(max(i["shaft_torque_peak_Nm"] for i in after))
+    ep.bending_peak_incl_first_bite = float(max(i["bending_moment_peak_Nm"] for i in after))
+    ep.depth_info_mm = [float(i["depth_mm"]) for i in after if i["depth_mm"] > 0]
+    ep.pitch_info_mm = [float(i["pitch_mm"]) for i in after]
+    # Measured pitch: carriage advance per crank turn after entry (x at each turn boundary).
+    k_max = int(math.floor((ang[-1] - a0) / (2 * math.pi)))
+    if k_max >= 1:
+        bounds = a0 + 2 * math.pi * np.arange(k_max + 1)
+        order = np.maximum.accumulate(ang)  # the crank never turns back far; keep monotone
+        x_b = np.interp(bounds, order, xs)
+        ep.pitch_turns_mm = (np.diff(x_b) * 1e3).tolist()
+
+
+# ----------------------------------------------------------------------------- statistics
+def mean_sd(values: list[float]) -> dict[str, Any]:
+    """Mean, sample SD (None for one value) and count of the finite ``values``."""
+    v = np.array([x for x in values if x is not None and math.isfinite(x)], dtype=float)
+    if len(v) == 0:
+        return dict(mean=None, sd=None, n=0)
+    return dict(
+        mean=float(v.mean()), sd=float(v.std(ddof=1)) if len(v) > 1 else None, n=int(len(v))
+    )
+
+
+def rel_error(ours: float | None, ref: float | None) -> float | None:
+    """(ours - ref) / ref, or None if either is missing."""
+    if ours is None or ref is None or not math.isfinite(ours) or ref == 0:
+        return None
+    return float((ours - ref) / ref)
+
+
+def comparison(
+    values: list[float], paper_sim: float | None, field: float | None, unit: str = "N m"
+) -> dict[str, Any]:
+    """A comparison entry: ours (mean over seeds), spread, paper's sim and field, errors."""
+    s = mean_sd(values)
+    ref = field if field is not None else paper_sim
+    return dict(
+        ours=s["mean"],
+        ours_sd=s["sd"],
+        n_seeds=s["n"],
+        per_seed=[float(x) for x in values if x is not None and math.isfinite(x)],
+        paper_sim=paper_sim,
+        field=field,
+        rel_error=rel_error(s["mean"], ref),
+        rel_error_vs_field=rel_error(s["mean"], field),
+        rel_error_vs_sim=rel_error(s["mean"], paper_sim),
+        unit=unit,
+    )
+
+
+# ----------------------------------------------------------------------------- regression
+def _dummies(shape: str) -> tuple[float, float, float]:
+    return (
+        float(shape == "pointed_curved"),
+        float(shape == "pointed_straight"),
+        float(shape == "straight_curved"),
+    )
+
+
+def design_matrix(which: str, rows: list[tuple[float, float, float, float, str]]) -> np.ndarray:
+    """Eq. 13 (``"torque"``) or Eq. 14 (``"bending"``) terms for (V, N, crank, knife, shape)."""
+    out = []
+    for v, n, x3, x4, shape in rows:
+        a1, a2, a3 = _dummies(shape)
+        if which == "torque":
+            out.append([1.0, a1, a2, a3, v * x4, x3 * x4, x4 * x4])
+        elif which == "bending":
+            out.append([1.0, a1, a2, a3, x3, v * n, x3 * x4])
+        else:
+            raise ValueError(f"which = {which!r}; allowed: 'torque', 'bending'")
+    return np.array(out, dtype=float)
+
+
+def fit_regression(
+    which: str, rows: list[tuple[float, float, float, float, str]], y: list[float]
+) -> dict[str, Any]:
+    """Least-squares fit of the Eq. 13 / 14 form; flagged ``underdetermined`` if rank < 7."""
+    x = design_matrix(which, rows)
+    yv = np.asarray(y, dtype=float)
+    rank = int(np.linalg.matrix_rank(x)) if len(yv) else 0
+    terms = EQ13_TERMS if which == "torque" else EQ14_TERMS
+    if len(yv) < x.shape[1] or rank < x.shape[1]:
+        return dict(
+            status="underdetermined",
+            n_runs=int(len(yv)),
+            rank=rank,
+            terms=list(terms),
+            coefficients=None,
+        )
+    coef, *_ = np.linalg.lstsq(x, yv, rcond=None)
+    pred = x @ coef
+    dof = len(yv) - x.shape[1]
+    ss_res = float(np.sum((yv - pred) ** 2))
+    ss_tot = float(np.sum((yv - yv.mean()) ** 2))
+    return dict(
+        status="fitted",
+        n_runs=int(len(yv)),
+        rank=rank,
+        residual_dof=int(dof),
+        terms=list(terms),
+        coefficients=[float(c) for c in coef],
+        rmse_Nm=float(math.sqrt(ss_res / len(yv))),
+        r2=float(1 - ss_res / ss_tot) if ss_tot > 0 else None,
+    )
+
+
+def predict(which: str, coef: list[float], row: tuple[float, float, float, float, str]) -> float:
+    """A fitted model's value at one (V m/s, N r/min, crank mm, knife mm, shape), N m."""
+    return float(design_matrix(which, [row])[0] @ np.asarray(coef))
+
+
+def grid_optimum(models: dict[str, list[float]]) -> dict[str, Any]:
+    """Minimise predicted T + M over the factor grid (:data:`FACTOR_RANGES`, 4 shapes)."""
+    v = np.linspace(*FACTOR_RANGES["forward_mps"], 8)
+    n = np.arange(FACTOR_RANGES["shaft_rpm"][0], FACTOR_RANGES["shaft_rpm"][1] + 1e-9, 5.0)
+    c = np.arange(
+        FACTOR_RANGES["crank_length_mm"][0], FACTOR_RANGES["crank_length_mm"][1] + 1e-9, 5.0
+    )
+    k = np.arange(
+        FACTOR_RANGES["shovel_length_mm"][0], FACTOR_RANGES["shovel_length_mm"][1] + 1e-9, 5.0
+    )
+    best = None
+    V, N, C, K = np.meshgrid(v, n, c, k, indexing="ij")
+    for shape in SHAPES:
+        a1, a2, a3 = _dummies(shape)
+        ct, cm = np.asarray(models["torque"]), np.asarray(models["bending"])
+        t = ct[0] + ct[1] * a1 + ct[2] * a2 + ct[3] * a3 + ct[4] * V * K + ct[5] * C * K
+        t = t + ct[6] * K * K
+        m = cm[0] + cm[1] * a1 + cm[2] * a2 + cm[3] * a3 + cm[4] * C + cm[5] * V * N
+        m = m + cm[6] * C * K
+        s = t + m
+        i = np.unravel_index(int(np.argmin(s)), s.shape)
+        if best is None or s[i] < best[0]:
+            best = (float(s[i]), shape, float(V[i]), float(N[i]), float(C[i]), float(K[i]))
+    assert best is not None
+    _, shape, vv, nn, cc, kk = best
+    return dict(
+        forward_mps=vv, shaft_rpm=nn, crank_length_mm=cc, shovel_length_mm=kk, shovel_shape=shape
+    )
+
+
+def latin_hypercube(n: int, seed: int) -> list[tuple[float, float, float, float, str]]:
+    """A seeded Latin hypercube of ``n`` runs over :data:`FACTOR_RANGES`, shapes balanced."""
+    rng = np.random.default_rng(seed)
+    cols = []
+    for lo, hi in FACTOR_RANGES.values():
+        u = (rng.permutation(n) + rng.random(n)) / n
+        cols.append(lo + u * (hi - lo))
+    shapes = [SHAPES[i % len(SHAPES)] for i in rng.permutation(n)]
+    return [
+        (
+            round(float(cols[0][i]), 3),
+            round(float(cols[1][i]), 1),
+            round(float(cols[2][i]), 1),
+            round(float(cols[3][i]), 1),
+            shapes[i],
+        )
+        for i in range(n)
+    ]
+
+
+# ----------------------------------------------------------------------------- progress
+class Progress:
+    """tqdm on stderr if installed, else one plain line per finished episode."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.done, self.t0 = total, 0, time.perf_counter()
+        try:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, file=sys.stderr, unit="episode", dynamic_ncols=True)
+        except ImportError:
+            self.bar = None
+
+    def update(self, label: str) -> None:
+        """One episode done."""
+        self.done += 1
+        if self.bar is not None:
+            self.bar.set_postfix_str(label)
+            self.bar.update(1)
+        else:
+            el = time.perf_counter() - self.t0
+            print(f"[validate] {self.done}/{self.total} {label} ({el:.0f} s)", file=sys.stderr)
+
+    def close(self) -> None:
+        """Close the bar."""
+        if self.bar is not None:
+            self.bar.close()
+
+
+# ----------------------------------------------------------------------------- sections
+def _design_of(run: tuple) -> dict[str, Any]:
+    return dict(crank_length_mm=float(run[2]), shovel_length_mm=float(run[3]), shovel_shape=run[4])
+
+
+def validate(cfg: Settings, progress: Progress | None = None) -> tuple[dict[str, Any], dict]:
+    """Run every section; returns (report dict, traces for the plots)."""
+    t0 = time.perf_counter()
+    seeds = list(range(cfg.seeds))
+    prog = progress or Progress(0)
+    traces: dict[str, Any] = {}
+
+    def run(v: float, n: float, design: dict, seed: int, label: str, **kw: Any) -> Episode:
+        ep = run_episode(
+            v,
+            n,
+            design,
+            seed,
+            kw.pop("bin_length_m", cfg.load_bin_m),
+            cfg.warmup_turns,
+            cfg.measure_turns,
+            **kw,
+        )
+        prog.update(label)
+        return ep
+
+    # 1. field points
+    field_points: dict[str, Any] = {}
+    for name, p in PAPER_FIELD_POINTS.items():
+        eps = [run(p["forward_mps"], p["shaft_rpm"], FIELD_DESIGN, s, name) for s in seeds]
+        traces[name] = eps[0]
+        field_points[name] = dict(
+            forward_mps=p["forward_mps"],
+            shaft_rpm=p["shaft_rpm"],
+            design=FIELD_DESIGN,
+            torque=comparison(
+                [e.torque_bite_peak for e in eps], p["torque_sim"], p["torque_field"]
+            ),
+            bending=comparison(
+                [e.bending_bite_peak for e in eps], p["bending_sim"], p["bending_field"]
+            ),
+            torque_mean_abs=mean_sd([e.torque_mean for e in eps]),
+            bending_mean_abs=mean_sd([e.bending_mean for e in eps]),
+            torque_window_peak=mean_sd([e.torque_window_peak for e in eps]),
+            bending_window_peak=mean_sd([e.bending_window_peak for e in eps]),
+            torque_peak_incl_first_bite=mean_sd([e.torque_peak_incl_first_bite for e in eps]),
+            bending_peak_incl_first_bite=mean_sd([e.bending_peak_incl_first_bite for e in eps]),
+            turns_measured=[e.turns_measured for e in eps],
+            turns_requested=cfg.measure_turns,
+            entry_time_s=[e.entry_time_s for e in eps],
+            window_s=[list(e.window_s) for e in eps],
+            wall_s=[e.wall_s for e in eps],
+        )
+    a, b = (field_points[k] for k in PAPER_FIELD_POINTS)
+    trend = {}
+    for q in ("torque", "bending"):
+        ours_a, ours_b = a[q]["ours"], b[q]["ours"]
+        trend[q] = dict(
+            ours_low_over_high_speed=(ours_b / ours_a) if ours_a and ours_b else None,
+            paper_sim=b[q]["paper_sim"] / a[q]["paper_sim"],
+            field=b[q]["field"] / a[q]["field"],
+            reproduced=bool(ours_a is not None and ours_b is not None and ours_b < ours_a),
+        )
+
+    # 2. tillage quality at the optimum, whole bin
+    opt = PAPER_OPTIMUM
+    opt_design = {k: opt[k] for k in ("crank_length_mm", "shovel_length_mm", "shovel_shape")}
+    till = [
+        run(
+            opt["forward_mps"],
+            opt["shaft_rpm"],
+            opt_design,
+            s,
+            "tillage",
+            bin_length_m=cfg.tillage_bin_m,
+            whole_bin=True,
+        )
+        for s in seeds
+    ]
+    traces["tillage"] = till[0]
+    depth_means, depth_sds, pitch_means, pitch_sds = [], [], [], []
+    for e in till:
+        d = np.array(e.depth_columns_mm)
+        # Columns of the bin's interior: one pitch (the paper's 193.5 mm) from either end.
+        ncol = len(d)
+        edge = int(round(PAPER_TILLAGE["pitch_mean_mm"] / 10.0))
+        d = d[edge : max(edge, ncol - edge)] if ncol > 2 * edge + 2 else d
+        if len(d):
+            depth_means.append(float(d.mean()))
+            depth_sds.append(float(d.std(ddof=1)) if len(d) > 1 else 0.0)
+        pt = np.array(e.pitch_turns_mm[1:])  # drop the first (stalled) bite
+        if len(pt):
+            pitch_means.append(float(pt.mean()))
+            pitch_sds.append(float(pt.std(ddof=1)) if len(pt) > 1 else 0.0)
+
+    def stab(means: list[float], sds: list[float]) -> list[float]:
+        return [1.0 - s / m for m, s in zip(means, sds, strict=True) if m > 0]
+
+    tillage = dict(
+        operating_point=dict(opt),
+        bin_length_m=cfg.tillage_bin_m,
+        depth=comparison(depth_means, None, PAPER_TILLAGE["depth_mean_mm"], "mm"),
+        depth_sd=comparison(depth_sds, None, PAPER_TILLAGE["depth_sd_mm"], "mm"),
+        depth_stability=comparison(
+            stab(depth_means, depth_sds), None, PAPER_TILLAGE["depth_stability"], "1"
+        ),
+        pitch=comparison(pitch_means, None, PAPER_TILLAGE["pitch_mean_mm"], "mm"),
+        pitch_sd=comparison(pitch_sds, None, PAPER_TILLAGE["pitch_sd_mm"], "mm"),
+        pitch_stability=comparison(
+            stab(pitch_means, pitch_sds), None, PAPER_TILLAGE["pitch_stability"], "1"
+        ),
+        pitch_kinematic_mm=mean_sd(
+            [float(np.mean(e.pitch_info_mm)) for e in till if e.pitch_info_mm]
+        ),
+        depth_info_mean_mm=mean_sd(
+            [float(np.mean(e.depth_info_mm)) for e in till if e.depth_info_mm]
+        ),
+        knife_working_depth_mm=100.0,
+        loads_at_optimum=dict(
+            torque_bite_peak=mean_sd([e.torque_bite_peak for e in till]),
+            bending_bite_peak=mean_sd([e.bending_bite_peak for e in till]),
+            torque_window_peak=mean_sd([e.torque_window_peak for e in till]),
+            bending_window_peak=mean_sd([e.bending_window_peak for e in till]),
+        ),
+        terminated_whole_bin=[bool(e.depth_columns_mm) for e in till],
+    )
+
+    # 3. uniform design
+    runs = []
+    rows, y_t, y_m = [], [], []
+    for i in cfg.table6_runs:
+        r = TABLE6[i - 1]
+        eps = [run(r[0], r[1], _design_of(r), s, f"table6 run {i}") for s in seeds]
+        tw = [e.torque_window_peak for e in eps]
+        bw = [e.bending_window_peak for e in eps]
+        runs.append(
+            dict(
+                run=i,
+                forward_mps=r[0],
+                shaft_rpm=r[1],
+                crank_length_mm=r[2],
+                shovel_length_mm=r[3],
+                shovel_shape=r[4],
+                torque_peak=comparison(tw, r[5], None),
+                bending_peak=comparison(bw, r[6], None),
+                torque_peak_incl_first_bite=mean_sd([e.torque_peak_incl_first_bite for e in eps]),
+                bending_peak_incl_first_bite=mean_sd([e.bending_peak_incl_first_bite for e in eps]),
+                turns_measured=[e.turns_measured for e in eps],
+            )
+        )
+        if runs[-1]["torque_peak"]["ours"] is not None and runs[-1]["bending_peak"]["ours"]:
+            rows.append(r[:5])
+            y_t.append(runs[-1]["torque_peak"]["ours"])
+            y_m.append(runs[-1]["bending_peak"]["ours"])
+    fit8 = dict(
+        torque=fit_regression("torque", rows, y_t), bending=fit_regression("bending", rows, y_m)
+    )
+
+    dense_rows = latin_hypercube(cfg.dense_runs, cfg.dense_seed)
+    dense_out, d_rows, d_t, d_m = [], [], [], []
+    for j, row in enumerate(dense_rows):
+        e = run(row[0], row[1], _design_of(row), cfg.seeds + j, f"dense {j + 1}")
+        dense_out.append(
+            dict(
+                forward_mps=row[0],
+                shaft_rpm=row[1],
+                crank_length_mm=row[2],
+                shovel_length_mm=row[3],
+                shovel_shape=row[4],
+                seed=e.seed,
+                torque_peak=e.torque_window_peak if math.isfinite(e.torque_window_peak) else None,
+                bending_peak=(
+                    e.bending_window_peak if math.isfinite(e.bending_window_peak) else None
+                ),
+                turns_measured=e.turns_measured,
+            )
+        )
+        if dense_out[-1]["torque_peak"] is not None and dense_out[-1]["bending_peak"] is not None:
+            d_rows.append(row)
+            d_t.append(e.torque_window_peak)
+            d_m.append(e.bending_window_peak)
+    fit_dense = dict(
+        torque=fit_regression("torque", d_rows, d_t), bending=fit_regression("bending", d_rows, d_m)
+    )
+    models = {"paper_eq13_14": dict(torque=list(EQ13_PAPER), bending=list(EQ14_PAPER))}
+    for name, f in (("refit_table6", fit8), ("refit_dense", fit_dense)):
+        if f["torque"]["status"] == "fitted" and f["bending"]["status"] == "fitted":
+            models[name] = dict(
+                torque=f["torque"]["coefficients"], bending=f["bending"]["coefficients"]
+            )
+    optima = {}
+    for name, m in models.items():
+        o = grid_optimum(m)
+        row = (
+            o["forward_mps"],
+            o["shaft_rpm"],
+            o["crank_length_mm"],
+            o["shovel_length_mm"],
+            o["shovel_shape"],
+        )
+        optima[name] = dict(
+            optimum=o,
+            predictions={
+                other: dict(
+                    torque_peak=predict("torque", mm["torque"], row),
+                    bending_peak=predict("bending", mm["bending"], row),
+                )
+                for other, mm in models.items()
+            },
+        )
+    paper_row = (
+        opt["forward_mps"],
+        opt["shaft_rpm"],
+        opt["crank_length_mm"],
+        opt["shovel_length_mm"],
+        opt["shovel_shape"],
+    )
+    at_paper_opt = {
+        name: dict(
+            torque_peak=predict("torque", m["torque"], paper_row),
+            bending_peak=predict("bending", m["bending"], paper_row),
+        )
+        for name, m in models.items()
+    }
+    uniform = dict(
+        runs=runs,
+        refit_table6=fit8,
+        dense=dict(
+            n_runs=cfg.dense_runs,
+            seed=cfg.dense_seed,
+            method="latin_hypercube",
+            runs=dense_out,
+            seeds_per_run=1,
+        ),
+        refit_dense=fit_dense,
+        factor_ranges={k: list(v) for k, v in FACTOR_RANGES.items()},
+        optimum_objective="min of predicted peak torque + peak bending (N m) over a grid",
+        optima=optima,
+        predictions_at_paper_optimum=at_paper_opt,
+        models_skipped=[n for n in ("refit_table6", "refit_dense") if n not in models],
+    )
+
+    report = dict(
+        meta=dict(
+            quick=cfg.quick,
+            seeds=cfg.seeds,
+            settings={k: v for k, v in cfg.__dict__.items()},
+            env=dict(backend="dem", soil_variation=0.0, soil_params="sandy_clay_loam"),
+            paper="Gao, Jin, Ai, Sensors 2024, 24, 868",
+            load_statistic=PAPER_LOAD_STATISTIC,
+            load_statistic_note=(
+                "field-point loads: peak |load| per measured crank turn (1 ms trace), mean "
+                "over turns, then mean over seeds; Table 6 and dense runs: maximum of the "
+                "per-step info peaks over the measured window, as Table 6 gives maxima"
+            ),
+            fitted_scalar=FITTED_SCALAR,
+            wall_time_s=float(time.perf_counter() - t0),
+        ),
+        field_points=field_points,
+        trend=trend,
+        tillage=tillage,
+        uniform_design=uniform,
+    )
+    report["verdicts"] = verdicts(report)
+    return _clean(report), traces
+
+
+def verdicts(report: dict[str, Any]) -> dict[str, Any]:
+    """The issue's targets checked: loads within 15 % of field, trend, depth within 10 mm."""
+    out: dict[str, Any] = {}
+    for name, p in report["field_points"].items():
+        for q in ("torque", "bending"):
+            e = p[q]["rel_error_vs_field"]
+            out[f"{name}_{q}_within_15pct"] = bool(e is not None and abs(e) <= 0.15)
+    for q in ("torque", "bending"):
+        out[f"trend_{q}_reproduced"] = report["trend"][q]["reproduced"]
+    d = report["tillage"]["depth"]["ours"]
+    out["depth_within_10mm"] = bool(d is not None and abs(d - PAPER_TILLAGE["depth_mean_mm"]) <= 10)
+    return out
+
+
+def _clean(obj: Any) -> Any:
+    """Non-finite floats to None and numpy scalars to Python (valid JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+# ----------------------------------------------------------------------------- output
+def _f(x: Any, nd: int = 1) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return f"{x:.{nd}f}"
+    return str(x)
+
+
+def _pct(x: Any) -> str:
+    return "-" if x is None else f"{100 * x:+.1f} %"
+
+
+def markdown(report: dict[str, Any]) -> str:
+    """The human-readable report."""
+    m = report["meta"]
+    lines = [
+        "# ShovelSoil-v0 against Gao, Jin, Ai (Sensors 2024, 24, 868)",
+        "",
+        f"{'QUICK RUN (reduced sizes, not the validation)' if m['quick'] else 'Full run'}: "
+        f"{m['seeds']} seed(s) per point, wall time {m['wall_time_s']:.0f} s. "
+        f"Command: `python -m shovel_env.validate {'--quick ' if m['quick'] else ''}"
+        f"--seeds {m['seeds']} --out DIR`.",
+        "",
+        "Nothing is fitted to field data; every value below is a prediction. Paper "
+        f"load statistic: **{m['load_statistic']}** ({m['load_statistic_note']}).",
+        "",
+        "## 1. Field points (crank 155 mm, knife 185 mm, pointed straight)",
+        "",
+        "| point | load | ours (N m) | SD | paper sim | field | error vs field | error vs sim |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, p in report["field_points"].items():
+        for q in ("torque", "bending"):
+            c = p[q]
+            lines.append(
+                f"| {name} | {q} | {_f(c['ours'])} | {_f(c['ours_sd'])} | {_f(c['paper_sim'], 2)}"
+                f" | {_f(c['field'], 2)} | {_pct(c['rel_error_vs_field'])} |"
+                f" {_pct(c['rel_error_vs_sim'])} |"
+            )
+    lines += ["", "Secondary statistics (mean over seeds, N m):", ""]
+    lines.append(
+        "| point | T mean abs | T window max | T max incl. first bite | M mean abs |"
+        " M window max | M max incl. first bite | turns measured |"
+    )
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for name, p in report["field_points"].items():
+        lines.append(
+            f"| {name} | {_f(p['torque_mean_abs']['mean'])} | {_f(p['torque_window_peak']['mean'])}"
+            f" | {_f(p['torque_peak_incl_first_bite']['mean'])} |"
+            f" {_f(p['bending_mean_abs']['mean'])} | {_f(p['bending_window_peak']['mean'])} |"
+            f" {_f(p['bending_peak_incl_first_bite']['mean'])} | {p['turns_measured']} |"
+        )
+    lines += ["", "Trend (load at 0.3 m/s, 140 r/min over load at 0.2 m/s, 90 r/min):", ""]
+    for q, t in report["trend"].items():
+        lines.append(
+            f"- {q}: ours {_f(t['ours_low_over_high_speed'], 2)},"
+            f" paper sim {_f(t['paper_sim'], 2)},"
+            f" field {_f(t['field'], 2)}: {'reproduced' if t['reproduced'] else 'NOT reproduced'}"
+        )
+    t = report["tillage"]
+    lines += [
+        "",
+        "## 2. Tillage quality at the optimum (0.45 m/s, 140 r/min, 155 mm, 185 mm, pointed "
+        "straight)",
+        "",
+        "| quantity | ours | SD over seeds | paper (field, Table 4) | error |",
+        "|---|---|---|---|---|",
+    ]
+    for k in ("depth", "depth_sd", "depth_stability", "pitch", "pitch_sd", "pitch_stability"):
+        c = t[k]
+        nd = 3 if "stability" in k else 1
+        lines.append(
+            f"| {k} ({c['unit']}) | {_f(c['ours'], nd)} | {_f(c['ours_sd'], nd)} |"
+            f" {_f(c['field'], nd)} | {_pct(c['rel_error'])} |"
+        )
+    lines += [
+        "",
+        f"Kinematic pitch V*60/N from info: {_f(t['pitch_kinematic_mm']['mean'])} mm. "
+        "Depth: deepest loosened particle per 10 mm column (moved one radius or half its "
+        "bonds broken), the env's own measure; the knife's lowest point is "
+        f"{t['knife_working_depth_mm']:.0f} mm.",
+        "",
+        "## 3. Uniform design (Table 6)",
+        "",
+        "| run | V | N | crank | knife | shape | T peak ours | T paper | error | M peak ours |"
+        " M paper | error |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    u = report["uniform_design"]
+    for r in u["runs"]:
+        lines.append(
+            f"| {r['run']} | {r['forward_mps']} | {r['shaft_rpm']} | {r['crank_length_mm']} |"
+            f" {r['shovel_length_mm']} | {r['shovel_shape']} | {_f(r['torque_peak']['ours'])} |"
+            f" {_f(r['torque_peak']['paper_sim'], 2)} | {_pct(r['torque_peak']['rel_error'])} |"
+            f" {_f(r['bending_peak']['ours'])} | {_f(r['bending_peak']['paper_sim'], 2)} |"
+            f" {_pct(r['bending_peak']['rel_error'])} |"
+        )
+    lines += ["", "Regression refits (Eq. 13 / 14 form, least squares):", ""]
+    for name in ("refit_table6", "refit_dense"):
+        for q in ("torque", "bending"):
+            f = u[name][q]
+            extra = (
+                f"RMSE {_f(f['rmse_Nm'])} N m, residual dof {f['residual_dof']}"
+                if f["status"] == "fitted"
+                else f"{f['n_runs']} runs for 7 coefficients: not fitted"
+            )
+            lines.append(f"- {name} {q}: {f['status']} ({extra})")
+    lines += ["", "Optimum of each model (min of T + M over the grid) and every model there:", ""]
+    for name, o in u["optima"].items():
+        op = o["optimum"]
+        pr = ", ".join(
+            f"{k}: T {_f(v['torque_peak'])}, M {_f(v['bending_peak'])}"
+            for k, v in o["predictions"].items()
+        )
+        lines.append(
+            f"- {name}: V {op['forward_mps']:.2f} m/s, N {op['shaft_rpm']:.0f} r/min, crank "
+            f"{op['crank_length_mm']:.0f} mm, knife {op['shovel_length_mm']:.0f} mm, "
+            f"{op['shovel_shape']}; predictions {pr}"
+        )
+    lines += ["", "## Verdicts (issue targets)", ""]
+    lines += [f"- {k}: {'yes' if v else 'NO'}" for k, v in report["verdicts"].items()]
+    lines += ["", "## Where and why we disagree", "", *disagreements(report), ""]
+    return "\n".join(lines)
+
+
+def disagreements(report: dict[str, Any]) -> list[str]:
+    """Plain statements of the disagreements, derived from the numbers in the report."""
+    out = []
+    for name, p in report["field_points"].items():
+        for q in ("torque", "bending"):
+            e = p[q]["rel_error_vs_field"]
+            if e is None:
+                out.append(f"- {name} {q}: no measured turn (the episode ended first).")
+            elif abs(e) > 0.15:
+                out.append(
+                    f"- {name} {q}: ours {p[q]['ours']:.0f} N m is {100 * e:+.0f} % from the "
+                    f"field's {p[q]['field']:.1f} N m. The 2-D bonded-particle soil with the "
+                    "calibrated bond strength resists the knife far more than the paper's "
+                    "EDEM soil did; the first bite into the virgin face stalls the crank at "
+                    "the drive's torque limit (max incl. first bite "
+                    f"{p[q + '_peak_incl_first_bite']['mean'] or 0:.0f} N m)."
+                )
+    for q, t in report["trend"].items():
+        if not t["reproduced"]:
+            out.append(
+                f"- trend {q}: our load does not fall from 0.2/90 to 0.3/140 (ratio "
+                f"{_f(t['ours_low_over_high_speed'], 2)}, paper sim {t['paper_sim']:.2f}). The "
+                "bite pitch barely changes (133 vs 129 mm, V*60/N) while the knife moves "
+                "faster; our bonded soil has no rate weakening, and the crank-stall transients "
+                "depend on the drive limit rather than on speed. Not established: whether more "
+                "seeds or turns would change the sign."
+            )
+    d = report["tillage"]["depth"]
+    if d["ours"] is not None and abs(d["ours"] - d["field"]) > 10:
+        out.append(
+            f"- depth: ours {d['ours']:.0f} mm vs 102.66 mm. The env's depth is the deepest "
+            "loosened particle, and bonds break well below the knife's 100 mm path (the "
+            "bonded bed fails in tension beneath the cut), so it over-reads the cut depth "
+            "that a steel ruler in the furrow measures."
+        )
+    out.append(
+        "- Table 6 and the regressions: the paper's Eq. 13 / 14 give negative peak loads at "
+        "its own optimum (an extrapolation); our refits are only as good as the DEM peaks, "
+        "which are dominated by bites into intact soil."
+    )
+    return out
+
+
+def plots(report: dict[str, Any], traces: dict[str, Any], out: Path) -> list[str]:
+    """Time-series plots like Figures 25-28 / 30-33, the depth profile and Table 6 bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    for name, p in PAPER_FIELD_POINTS.items():
+        ep = traces.get(name)
+        if ep is None:
+            continue
+        for q, arr, unit in (
+            ("torque", ep.trace_torque, "shaft torque"),
+            ("bending", ep.trace_bending, "bending moment"),
+        ):
+            fig, ax = plt.subplots(figsize=(8, 3.5))
+            ax.plot(ep.trace_t, arr, lw=0.6, color="k", label=f"ours, seed {ep.seed} (|{q}|)")
+            ax.axhline(p[f"{q}_sim"], color="tab:blue", ls="--", label="paper sim")
+            ax.axhline(p[f"{q}_field"], color="tab:red", ls=":", label="paper field")
+            ours = report["field_points"][name][q]["ours"]
+            if ours is not None:
+                ax.axhline(ours, color="tab:green", ls="-.", label="ours, bite peak")
+            if all(math.isfinite(w) for w in ep.window_s):
+                ax.axvspan(*ep.window_s, color="0.9", zorder=0, label="measured turns")
+            ax.set_xlabel("time (s)")
+            ax.set_ylabel(f"{unit} (N m)")
+            ax.set_title(f"{unit} at {p['forward_mps']} m/s, {p['shaft_rpm']:.0f} r/min")
+            ax.legend(fontsize=7, loc="upper right")
+            fig.tight_layout()
+            fn = f"{q}_{name}.png"
+            save_figure(fig, out / fn, dpi=110)
+            plt.close(fig)
+            files.append(fn)
+    ep = traces.get("tillage")
+    if ep is not None and ep.depth_columns_mm:
+        fig, ax = plt.subplots(figsize=(8, 3))
+        x = (np.arange(len(ep.depth_columns_mm)) + 0.5) * 0.01
+        ax.plot(x, ep.depth_columns_mm, color="k", lw=0.8, label="ours (10 mm columns)")
+        ax.axhline(PAPER_TILLAGE["depth_mean_mm"], color="tab:red", ls=":", label="Table 4 mean")
+        ax.axhline(100.0, color="tab:blue", ls="--", label="knife's lowest point")
+        ax.invert_yaxis()
+        ax.set_xlabel("position along the bin (m)")
+        ax.set_ylabel("tilled depth (mm)")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        save_figure(fig, out / "tillage_depth.png", dpi=110)
+        plt.close(fig)
+        files.append("tillage_depth.png")
+    runs = report["uniform_design"]["runs"]
+    if runs:
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+        idx = np.arange(len(runs))
+        for ax, q, lab in (
+            (axes[0], "torque_peak", "peak torque"),
+            (axes[1], "bending_peak", "peak bending"),
+        ):
+            ours = [r[q]["ours"] or 0.0 for r in runs]
+            ax.bar(idx - 0.2, ours, 0.4, label="ours")
+            ax.bar(idx + 0.2, [r[q]["paper_sim"] for r in runs], 0.4, label="Table 6")
+            ax.set_xticks(idx, [str(r["run"]) for r in runs])
+            ax.set_xlabel("run")
+            ax.set_ylabel(f"{lab} (N m)")
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        save_figure(fig, out / "table6.png", dpi=110)
+        plt.close(fig)
+        files.append("table6.png")
+    return files
+
+
+# ----------------------------------------------------------------------------- CLI
+def _total_episodes(cfg: Settings) -> int:
+    return cfg.seeds * (len(PAPER_FIELD_POINTS) + 1 + len(cfg.table6_runs)) + cfg.dense_runs
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: run the validation and write the report; returns the exit status."""
+    ap = argparse.ArgumentParser(
+        prog="python -m shovel_env.validate", description=__doc__.split("\n")[0]
+    )
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--quick", action="store_true", help="small run (tests)")
+    ap.add_argument(
+        "--seeds", type=int, default=None, help="seeds per point (>= 1; default 3, quick 1)"
+    )
+    ap.add_argument(
+        "--dense-runs", type=int, default=None, help="dense design runs (default 40, quick 4)"
+    )
+    ap.add_argument("--json-only", action="store_true", help="write report.json only")
+    args = ap.parse_args(argv)
+    try:
+        cfg = settings(args.quick, args.seeds, args.dense_runs)
+    except ValueError as exc:
+        ap.error(str(exc))
+    out = Path(args.out)
+    prog = Progress(_total_episodes(cfg))
+    try:
+        report, traces = validate(cfg, prog)
+    finally:
+        prog.close()
+    files = ["report.json"]
+    if not args.json_only:
+        files += ["report.md"] + plots(report, traces, out)
+    report["meta"]["files"] = files
+    write_json(out / "report.json", report)
+    if not args.json_only:
+        write_text(out / "report.md", markdown(report))
+    print(f"[validate] wrote {', '.join(files)} to {out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,137 @@
+"""shovel_env.validate: the --quick run's report structure, finiteness and physical ranges."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from shovel_env import validate
+from shovel_env.regression import TABLE6
+
+#: The knife's reach below the surface: knife length + working depth, mm (env defaults).
+MAX_DEPTH_MM = 185.0 + 100.0
+COMPARISON_KEYS = {"ours", "paper_sim", "field", "rel_error"}
+
+
+def _walk(obj: Any, path: str = ""):
+    """Every (path, value) leaf of a JSON tree."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _walk(v, f"{path}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _walk(v, f"{path}[{i}]")
+    else:
+        yield path, obj
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
+    out = tmp_path_factory.mktemp("validate")
+    assert validate.main(["--quick", "--out", str(out)]) == 0
+    return json.loads((out / "report.json").read_text()), out
+
+
+def test_files_and_sections(quick: tuple[dict[str, Any], Path]) -> None:
+    report, out = quick
+    for name in ("meta", "field_points", "trend", "tillage", "uniform_design", "verdicts"):
+        assert name in report, name
+    assert (out / "report.md").read_text().startswith("# ShovelSoil-v0")
+    assert report["meta"]["quick"] is True
+    assert report["meta"]["load_statistic"] in ("peak", "mean")
+    assert "fitted_scalar" in report["meta"]
+    for fn in report["meta"]["files"]:
+        assert (out / fn).is_file() and (out / fn).stat().st_size > 0, fn
+    assert any(fn.endswith(".png") for fn in report["meta"]["files"])
+    assert not list(out.glob(".*")), "temporary files left behind"
+
+
+def test_every_number_finite(quick: tuple[dict[str, Any], Path]) -> None:
+    report, _ = quick
+    n = 0
+    for path, v in _walk(report):
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            assert math.isfinite(v), path
+            n += 1
+    assert n > 50
+
+
+def test_comparisons(quick: tuple[dict[str, Any], Path]) -> None:
+    report, _ = quick
+    fp = report["field_points"]
+    assert set(fp) == set(validate.PAPER_FIELD_POINTS)
+    for name, p in fp.items():
+        for q in ("torque", "bending"):
+            c = p[q]
+            assert COMPARISON_KEYS <= set(c), (name, q)
+            assert c["ours"] is not None and c["ours"] > 0, (name, q)
+            assert c["paper_sim"] > 0 and c["field"] > 0
+            assert c["rel_error"] == pytest.approx((c["ours"] - c["field"]) / c["field"])
+        assert all(t >= 1 for t in p["turns_measured"]), name
+    till = report["tillage"]
+    for k in ("depth", "depth_sd", "depth_stability", "pitch", "pitch_sd", "pitch_stability"):
+        assert COMPARISON_KEYS <= set(till[k]), k
+    assert 0.0 < till["depth"]["ours"] <= MAX_DEPTH_MM
+    assert till["depth"]["field"] == pytest.approx(102.66)
+    assert till["pitch"]["ours"] > 0 and till["pitch"]["field"] == pytest.approx(193.5)
+    assert till["depth_stability"]["ours"] <= 1.0
+    u = report["uniform_design"]
+    assert len(u["runs"]) >= 1
+    for r in u["runs"]:
+        ref = TABLE6[r["run"] - 1]
+        assert (r["forward_mps"], r["shaft_rpm"], r["shovel_shape"]) == (ref[0], ref[1], ref[4])
+        for q in ("torque_peak", "bending_peak"):
+            assert COMPARISON_KEYS <= set(r[q])
+            assert r[q]["ours"] > 0 and r[q]["paper_sim"] > 0
+    assert len(u["dense"]["runs"]) == u["dense"]["n_runs"] >= 1
+    for r in u["dense"]["runs"]:
+        assert r["torque_peak"] is None or r["torque_peak"] > 0
+    # quick: too few runs for 7 coefficients, so the fits are flagged, not made up
+    assert u["refit_table6"]["torque"]["status"] == "underdetermined"
+    assert u["refit_dense"]["bending"]["status"] == "underdetermined"
+    assert "paper_eq13_14" in u["optima"]
+
+
+def test_regression_refit_recovers_paper_equations() -> None:
+    rows = [r[:5] for r in TABLE6]
+    for which, coef in (("torque", validate.EQ13_PAPER), ("bending", validate.EQ14_PAPER)):
+        y = [validate.predict(which, list(coef), r) for r in rows]
+        fit = validate.fit_regression(which, rows, y)
+        assert fit["status"] == "fitted" and fit["residual_dof"] == 1
+        assert fit["coefficients"] == pytest.approx(list(coef), rel=1e-6, abs=1e-6)
+    # the paper's own Table 6 values against its equations: within 1 % (FACTS.md)
+    for r in TABLE6:
+        assert validate.predict("torque", list(validate.EQ13_PAPER), r[:5]) == pytest.approx(
+            r[5], rel=0.01
+        )
+
+
+def test_latin_hypercube_covers_ranges() -> None:
+    runs = validate.latin_hypercube(40, 1)
+    assert len(runs) == 40
+    for i, (lo, hi) in enumerate(validate.FACTOR_RANGES.values()):
+        vals = [r[i] for r in runs]
+        assert lo - 1e-9 <= min(vals) and max(vals) <= hi + 1e-9
+    assert {r[4] for r in runs} == set(validate.SHAPES)
+
+
+@pytest.mark.parametrize(
+    "argv, word",
+    [
+        (["--seeds", "0"], "--seeds"),
+        (["--dense-runs", "0"], "--dense-runs"),
+        (["--seeds", "x"], "--seeds"),
+        (["--bogus"], "--bogus"),
+    ],
+)
+def test_bad_arguments(
+    argv: list[str], word: str, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        validate.main([*argv, "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert word in capsys.readouterr().err
