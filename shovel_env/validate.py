@@ -37,11 +37,13 @@ are excluded, as the paper's field test used "a stable working area"; the next
 ``measure_turns`` turns are measured. If the episode ends first, the report says so
 (``turns_measured`` below ``turns_requested``).
 
-Run time (ESTIMATE, from the ``--quick`` timings on a shared 2-core machine, see the
-report's ``meta.wall_time_s``): the quick run takes about 1-2 min; the full run
-(3 seeds, 5 turns per load point, 3.5 m bins, 8 Table 6 runs x 3 seeds, 40 dense runs,
-full-bin tillage) is estimated at 1.5-3 hours, dominated by the crank stalls of the
-first bites and by the 3.5 m tillage runs.
+Run time. Measured: ``--quick`` (9 episodes, 39 s simulated) took 27-31 s of wall time on a
+shared 2-core machine (0.7 s of wall time per simulated second). ESTIMATE for the full run
+(3 seeds; 1 + 4 turns per load episode, about 6.5 s simulated each; 3.5 m bins; 2 field
+points, 8 Table 6 runs, tillage over the whole bin at 3 seeds each; 40 dense runs at one
+seed each: about 73 episodes, ~500 s simulated): 10-30 min at the quick run's rate; up to
+~1.5 h if the long bins run at the 3-10x-slower-than-real-time rate seen with much
+loosened soil. The report records ``meta.wall_time_s`` and ``meta.wall_per_simulated_s``.
 """
 
 from __future__ import annotations
@@ -125,6 +127,10 @@ EQ13_PAPER = (-378.8148, -54.5744, -89.3959, -13.95364, -0.350879, 0.02060835, -
 EQ14_PAPER = (-256.7248, -61.5872, -104.4889, -10.22914, -0.0907731, -0.388606, 0.01383171)
 
 
+#: A 1 ms torque sample counts as stalled at this fraction of the drive's torque limit.
+STALL_FRACTION = 0.99
+
+
 @dataclass(frozen=True)
 class Settings:
     """Sizes of a validation run (see :func:`settings`)."""
@@ -180,6 +186,8 @@ class Episode:
     trace_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trace_torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trace_bending: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    stalled_fraction: float = math.nan
+    sim_time_s: float = 0.0
     wall_s: float = 0.0
     steps: int = 0
 
@@ -246,6 +254,7 @@ def run_episode(
     finally:
         env.close()
     ep.steps = len(infos)
+    ep.sim_time_s = float(infos[-1]["sim_time_s"]) if infos else 0.0
     _summarise(ep, infos, records, np.array(ang), np.array(xs), entry_k, warmup_turns, sim)
     ep.wall_s = time.perf_counter() - t_wall
     return ep
@@ -293,6 +302,10 @@ def _summarise(
         ep.torque_window_peak = float(max(i["shaft_torque_peak_Nm"] for i in w))
         ep.bending_window_peak = float(max(i["bending_moment_peak_Nm"] for i in w))
         ep.torque_bite_peak = float(np.mean(t_pk))
+        # Share of the measured turns' 1 ms samples with the shaft drive at its torque limit.
+        limit = float(sim.link.max_shaft_torque_Nm)
+        in_turns = (turn >= warmup_turns) & (turn < n_full)
+        ep.stalled_fraction = float(np.mean(tq[in_turns] >= STALL_FRACTION * limit))
         ep.bending_bite_peak = float(np.mean(b_pk))
         idx = np.flatnonzero(win)
         ep.window_s = (float(t_end[idx[0]] - sim.steps.control_dt_s), float(t_end[idx[-1]]))
@@ -331,7 +344,12 @@ def rel_error(ours: float | None, ref: float | None) -> float | None:
 def comparison(
     values: list[float], paper_sim: float | None, field: float | None, unit: str = "N m"
 ) -> dict[str, Any]:
-    """A comparison entry: ours (mean over seeds), spread, paper's sim and field, errors."""
+    """A comparison entry: ours (mean over seeds), spread, paper's sim and field, errors.
+
+    ``rel_error`` is (ours - field) / field where the paper gives a field value, else
+    (ours - paper_sim) / paper_sim; both are also given separately. ``ours_sd`` is the
+    sample SD over seeds (None for one seed).
+    """
     s = mean_sd(values)
     ref = field if field is not None else paper_sim
     return dict(
@@ -499,6 +517,7 @@ def validate(cfg: Settings, progress: Progress | None = None) -> tuple[dict[str,
     seeds = list(range(cfg.seeds))
     prog = progress or Progress(0)
     traces: dict[str, Any] = {}
+    totals = dict(episodes=0, sim_s=0.0, wall_s=0.0)
 
     def run(v: float, n: float, design: dict, seed: int, label: str, **kw: Any) -> Episode:
         ep = run_episode(
@@ -512,6 +531,9 @@ def validate(cfg: Settings, progress: Progress | None = None) -> tuple[dict[str,
             **kw,
         )
         prog.update(label)
+        totals["episodes"] += 1
+        totals["sim_s"] += ep.sim_time_s
+        totals["wall_s"] += ep.wall_s
         return ep
 
     # 1. field points
@@ -537,6 +559,7 @@ def validate(cfg: Settings, progress: Progress | None = None) -> tuple[dict[str,
             bending_peak_incl_first_bite=mean_sd([e.bending_peak_incl_first_bite for e in eps]),
             turns_measured=[e.turns_measured for e in eps],
             turns_requested=cfg.measure_turns,
+            stalled_fraction=mean_sd([e.stalled_fraction for e in eps]),
             entry_time_s=[e.entry_time_s for e in eps],
             window_s=[list(e.window_s) for e in eps],
             wall_s=[e.wall_s for e in eps],
@@ -636,6 +659,7 @@ def validate(cfg: Settings, progress: Progress | None = None) -> tuple[dict[str,
                 torque_peak_incl_first_bite=mean_sd([e.torque_peak_incl_first_bite for e in eps]),
                 bending_peak_incl_first_bite=mean_sd([e.bending_peak_incl_first_bite for e in eps]),
                 turns_measured=[e.turns_measured for e in eps],
+                stalled_fraction=mean_sd([e.stalled_fraction for e in eps]),
             )
         )
         if runs[-1]["torque_peak"]["ours"] is not None and runs[-1]["bending_peak"]["ours"]:
@@ -745,6 +769,9 @@ def validate(cfg: Settings, progress: Progress | None = None) -> tuple[dict[str,
             ),
             fitted_scalar=FITTED_SCALAR,
             wall_time_s=float(time.perf_counter() - t0),
+            episodes=totals["episodes"],
+            simulated_s=totals["sim_s"],
+            wall_per_simulated_s=totals["wall_s"] / totals["sim_s"] if totals["sim_s"] else None,
         ),
         field_points=field_points,
         trend=trend,
@@ -793,6 +820,10 @@ def _f(x: Any, nd: int = 1) -> str:
     return str(x)
 
 
+def _share(x: Any) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
 def _pct(x: Any) -> str:
     return "-" if x is None else f"{100 * x:+.1f} %"
 
@@ -827,15 +858,16 @@ def markdown(report: dict[str, Any]) -> str:
     lines += ["", "Secondary statistics (mean over seeds, N m):", ""]
     lines.append(
         "| point | T mean abs | T window max | T max incl. first bite | M mean abs |"
-        " M window max | M max incl. first bite | turns measured |"
+        " M window max | M max incl. first bite | turns measured | time at drive limit |"
     )
-    lines.append("|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|")
     for name, p in report["field_points"].items():
         lines.append(
             f"| {name} | {_f(p['torque_mean_abs']['mean'])} | {_f(p['torque_window_peak']['mean'])}"
             f" | {_f(p['torque_peak_incl_first_bite']['mean'])} |"
             f" {_f(p['bending_mean_abs']['mean'])} | {_f(p['bending_window_peak']['mean'])} |"
             f" {_f(p['bending_peak_incl_first_bite']['mean'])} | {p['turns_measured']} |"
+            f" {_share(p['stalled_fraction']['mean'])} |"
         )
     lines += ["", "Trend (load at 0.3 m/s, 140 r/min over load at 0.2 m/s, 90 r/min):", ""]
     for q, t in report["trend"].items():
@@ -925,7 +957,9 @@ def disagreements(report: dict[str, Any]) -> list[str]:
                     "calibrated bond strength resists the knife far more than the paper's "
                     "EDEM soil did; the first bite into the virgin face stalls the crank at "
                     "the drive's torque limit (max incl. first bite "
-                    f"{p[q + '_peak_incl_first_bite']['mean'] or 0:.0f} N m)."
+                    f"{p[q + '_peak_incl_first_bite']['mean'] or 0:.0f} N m), and the crank is "
+                    f"at the limit for {_share(p['stalled_fraction']['mean'])} of the measured "
+                    "turns' time, so these turns are not the steady bites the field measured."
                 )
     for q, t in report["trend"].items():
         if not t["reproduced"]:
@@ -942,8 +976,8 @@ def disagreements(report: dict[str, Any]) -> list[str]:
         out.append(
             f"- depth: ours {d['ours']:.0f} mm vs 102.66 mm. The env's depth is the deepest "
             "loosened particle, and bonds break well below the knife's 100 mm path (the "
-            "bonded bed fails in tension beneath the cut), so it over-reads the cut depth "
-            "that a steel ruler in the furrow measures."
+            "bonded bed fails in tension beneath the cut; the bin is 200 mm deep), so it "
+            "over-reads the cut depth that a steel ruler in the furrow measures."
         )
     out.append(
         "- Table 6 and the regressions: the paper's Eq. 13 / 14 give negative peak loads at "
