@@ -30,10 +30,11 @@ this module with its table or section):
 Nothing is fitted to the field data (:data:`FITTED_SCALAR`): every number is a
 prediction of the calibrated soil and the linkage.
 
-Measurement window: the knife's entry is the first control step that breaks a bond
-(``info["bonds_broken"] > 0``); the first ``warmup_turns`` crank turns after it (the
-first bite into the virgin soil face, which stalls the crank at the drive's torque limit)
-are excluded, as the paper's field test used "a stable working area"; the next
+Measurement window: the knife's entry is the first control step that has broken bonds
+(``info["bonds_broken"] > 0``) and ends with the knife tip in the bin deeper than half
+the working depth (:data:`ENTRY_DEPTH_FRACTION`); the first ``warmup_turns`` crank turns
+after it (the first bite into the virgin soil face, which stalls the crank at the
+drive's torque limit) are excluded, as the paper's field test used "a stable working area"; the next
 ``measure_turns`` turns are measured. If the episode ends first, the report says so
 (``turns_measured`` below ``turns_requested``).
 
@@ -127,6 +128,10 @@ EQ13_PAPER = (-378.8148, -54.5744, -89.3959, -13.95364, -0.350879, 0.02060835, -
 EQ14_PAPER = (-256.7248, -61.5872, -104.4889, -10.22914, -0.0907731, -0.388606, 0.01383171)
 
 
+#: The knife has entered the soil at the first control step that has broken bonds and ends
+#: with the tip inside the bin deeper than this fraction of the working depth (a graze of
+#: the surface at the bin's start breaks a few bonds earlier and is not a bite).
+ENTRY_DEPTH_FRACTION = 0.5
 #: A 1 ms torque sample counts as stalled at this fraction of the drive's torque limit.
 STALL_FRACTION = 0.99
 
@@ -223,6 +228,7 @@ def run_episode(
     )
     u = env.unwrapped
     sim = u.sim
+    depth_m = float(sim.link.working_depth_m)
     records: list[Any] = []
     inner = sim.control_step
 
@@ -248,7 +254,9 @@ def run_episode(
             ang.append(float(sim.link.crank_angle_rad))
             xs.append(float(info["x_m"]))
             if entry_k is None and info["bonds_broken"] > 0:
-                entry_k = len(infos) - 1
+                tx, ty = sim.link.positions()["tip"]
+                if 0.0 <= tx <= bin_length_m and -ty >= ENTRY_DEPTH_FRACTION * depth_m:
+                    entry_k = len(infos) - 1
             if not whole_bin and entry_k is not None and ang[-1] - ang[entry_k] >= need:
                 break
     finally:
@@ -994,6 +1002,9 @@ def plots(report: dict[str, Any], traces: dict[str, Any], out: Path) -> list[str
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    # 1 ms spikes to the drive limit are real: path simplification would hide them.
+    matplotlib.rcParams["path.simplify"] = False
+
     files = []
     for name, p in PAPER_FIELD_POINTS.items():
         ep = traces.get(name)
@@ -1003,7 +1014,7 @@ def plots(report: dict[str, Any], traces: dict[str, Any], out: Path) -> list[str
             ("torque", ep.trace_torque, "shaft torque"),
             ("bending", ep.trace_bending, "bending moment"),
         ):
-            fig, ax = plt.subplots(figsize=(8, 3.5))
+            fig, ax = plt.subplots(figsize=(10, 3.5))
             ax.plot(ep.trace_t, arr, lw=0.6, color="k", label=f"ours, seed {ep.seed} (|{q}|)")
             ax.axhline(p[f"{q}_sim"], color="tab:blue", ls="--", label="paper sim")
             ax.axhline(p[f"{q}_field"], color="tab:red", ls=":", label="paper field")
@@ -1015,7 +1026,7 @@ def plots(report: dict[str, Any], traces: dict[str, Any], out: Path) -> list[str
             ax.set_xlabel("time (s)")
             ax.set_ylabel(f"{unit} (N m)")
             ax.set_title(f"{unit} at {p['forward_mps']} m/s, {p['shaft_rpm']:.0f} r/min")
-            ax.legend(fontsize=7, loc="upper right")
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
             fig.tight_layout()
             fn = f"{q}_{name}.png"
             save_figure(fig, out / fn, dpi=110)
