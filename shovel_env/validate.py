@@ -38,8 +38,8 @@ drive's torque limit) are excluded, as the paper's field test used "a stable wor
 ``measure_turns`` turns are measured. If the episode ends first, the report says so
 (``turns_measured`` below ``turns_requested``).
 
-Run time. Measured: ``--quick`` (9 episodes, 39 s simulated) took 27-31 s of wall time on a
-shared 2-core machine (0.7 s of wall time per simulated second). ESTIMATE for the full run
+Run time. Measured: ``--quick`` (9 episodes, 39 s simulated) took 27-35 s of wall time on a
+shared 2-core machine (0.7-0.8 s of wall time per simulated second). ESTIMATE for the full run
 (3 seeds; 1 + 4 turns per load episode, about 6.5 s simulated each; 3.5 m bins; 2 field
 points, 8 Table 6 runs, tillage over the whole bin at 3 seeds each; 40 dense runs at one
 seed each: about 73 episodes, ~500 s simulated): 10-30 min at the quick run's rate; up to
