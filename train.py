@@ -186,6 +186,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     venv.close()
     eval_env.close()
+    from agents.evaluate import plot_learning_curve
+
+    curve = plot_learning_curve(out / "eval_log", out / "learning_curve.png")
+    if curve is not None:
+        print(f"learning curve: {curve}", flush=True)
     results: dict[str, Any] = {}
     if args.eval_episodes > 0:
         pols = default_policies(str(out / "model.zip"), None)

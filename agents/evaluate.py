@@ -234,6 +234,30 @@ def plot_episode(env_kwargs: dict[str, Any], policies: list[Any], seed: int, pat
     return out
 
 
+def plot_learning_curve(eval_log_dir: str | Path, path: Path) -> Path | None:
+    """Mean evaluation return against training steps, from EvalCallback's evaluations.npz."""
+    f = Path(eval_log_dir) / "evaluations.npz"
+    if not f.exists():
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = np.load(f)
+    steps, res = data["timesteps"], data["results"]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(steps, res.mean(axis=1), "-o", label="held-out seeds, mean return")
+    ax.fill_between(steps, res.min(axis=1), res.max(axis=1), alpha=0.2, label="min-max")
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("episode return")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = save_figure(fig, path, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def default_policies(model: str | None, sweep_csv: str | None) -> list[Any]:
     """PPO (if a model is given), the paper's constants, the sweep's best, feedback, random."""
     pols: list[Any] = []
