@@ -277,7 +277,8 @@ def main(argv: list[str] | None = None) -> int:
     setup = setup_times(bed)
     log(f"[bench] setup {setup}")
     runs = {}
-    for label, sleep, th in (("sleep_1t", True, 1), ("sleep_2t", True, 2), ("awake_1t", False, 1)):
+    for label, sleep, th in (("sleep_1t", True, 1), ("sleep_2t", True, 2), ("awake_1t", False, 1),
+                             ("awake_2t", False, 2)):
         dur = a.duration if sleep else min(a.duration, 0.3)
         rs = [run_cut(bed, dur, sleep, th) for _ in range(a.repeats)]
         med = {k: float(np.median([r[k] for r in rs])) for k in rs[0]}
@@ -299,6 +300,8 @@ def main(argv: list[str] | None = None) -> int:
         "two_thread_wall_s_per_sim_s": runs["sleep_2t"]["wall_s_per_sim_s"],
         "all_awake_particle_steps_per_s": runs["awake_1t"]["particle_steps_per_s"],
         "all_awake_wall_s_per_sim_s": runs["awake_1t"]["wall_s_per_sim_s"],
+        "all_awake_two_thread_particle_steps_per_s": runs["awake_2t"]["particle_steps_per_s"],
+        "all_awake_two_thread_wall_s_per_sim_s": runs["awake_2t"]["wall_s_per_sim_s"],
         "runs": runs,
         "split_s": split,
         "repeats": a.repeats,
