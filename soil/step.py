@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from ._jit import njit_always_inline, njit_serial
-from .grid import bin_particles, build_pairs_moved
+from .grid import bin_particles, build_pairs, build_pairs_moved
 from .laws import hertz_mindlin
 from .layout import (
     AWAKE,
@@ -61,6 +61,7 @@ from .layout import (
     C_REFRESH,
     C_STEP,
     C_SWAP,
+    ERR_CELL_CROWDED,
     ERR_NONFINITE,
     ERR_PAIR_CAPACITY,
     FX,
@@ -141,6 +142,9 @@ from .layout import (
     Y,
 )
 
+#: Moved-only neighbour search below this share (1/4) of moved particles.
+MOVED_SEARCH_MAX_FRACTION_INV = 4
+
 
 # --------------------------------------------------------------------------- activity
 @njit_serial
@@ -175,13 +179,27 @@ def rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
     """Re-bin particles and build the pair list from ``pair_ij``/``pair_h`` into
     ``new_ij``/``new_h``, carrying the contact histories over. Returns False on error.
 
-    The search runs from the particles flagged ``Q[:, MOVED]`` only
-    (:func:`soil.grid.build_pairs_moved`, same list as a full search); the flags are
-    cleared.
+    When fewer than 1/MOVED_SEARCH_MAX_FRACTION_INV of the particles are flagged
+    ``Q[:, MOVED]`` the search runs from them only (:func:`soil.grid.build_pairs_moved`,
+    same list as a full search), otherwise the full :func:`soil.grid.build_pairs` is
+    cheaper (measured on the default bed: 94 / 312 / 504 us with 0 / 30 / 60 % of the
+    particles moved at random, 367 us for the full search). The flags are cleared.
     """
     bin_particles(P, n, prm, cell_start, cell_list, cell_idx)
-    k = build_pairs_moved(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
-                          cnt[C_NPAIR], new_ij, new_h, tmp_ij, row)
+    n_moved = 0
+    for i in range(n):
+        n_moved += Q[i, MOVED]
+    if n_moved * MOVED_SEARCH_MAX_FRACTION_INV < n:
+        k = build_pairs_moved(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
+                              cnt[C_NPAIR], new_ij, new_h, tmp_ij, row)
+    else:
+        k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
+                        cnt[C_NPAIR], new_ij, new_h)
+        for i in range(n):
+            Q[i, MOVED] = 0
+    if k == -2:
+        cnt[C_ERR] = ERR_CELL_CROWDED
+        return False
     if k == -1:
         cnt[C_ERR] = ERR_PAIR_CAPACITY
         return False
