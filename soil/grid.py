@@ -160,21 +160,21 @@ def build_pairs_moved(P, Q, n, prm, cell_start, cell_list, cell_idx, old_ij, old
         for ix in range(max(cx - 1, 0), min(cx + 2, nx)):
             for iy in range(max(cy - 1, 0), min(cy + 2, ny)):
                 cc = ix * ny + iy
-                for s in range(cell_start[cc], cell_start[cc + 1]):
+                s0 = cell_start[cc]
+                s1 = cell_start[cc + 1]
+                if m + (s1 - s0) > cap:
+                    return -1
+                for s in range(s0, s1):  # branchless append (the test is unpredictable)
                     j = cell_list[s]
-                    if j == i or (j < i and Q[j, MOVED] != 0):
-                        continue
                     a = min(i, j)
                     b = max(i, j)
                     dx = P[b, X] - P[a, X]
                     dy = P[b, Y] - P[a, Y]
                     cut = P[a, R] + P[b, R] + skin
-                    if dx * dx + dy * dy < cut * cut:
-                        if m >= cap:
-                            return -1
-                        tmp_ij[m, 0] = a
-                        tmp_ij[m, 1] = b
-                        m += 1
+                    tmp_ij[m, 0] = a
+                    tmp_ij[m, 1] = b
+                    m += ((j > i) | ((j < i) & (Q[j, MOVED] == 0))) & (
+                        dx * dx + dy * dy < cut * cut)
     # counting sort on the first index, then insertion sort of each row
     for i in range(n + 1):
         row[i] = 0

@@ -142,8 +142,8 @@ from .layout import (
     Y,
 )
 
-#: Moved-only neighbour search below this share (1/4) of moved particles.
-MOVED_SEARCH_MAX_FRACTION_INV = 4
+#: Moved-only neighbour search below this share (1/2) of moved particles.
+MOVED_SEARCH_MAX_FRACTION_INV = 2
 
 
 # --------------------------------------------------------------------------- activity
@@ -182,8 +182,8 @@ def rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
     When fewer than 1/MOVED_SEARCH_MAX_FRACTION_INV of the particles are flagged
     ``Q[:, MOVED]`` the search runs from them only (:func:`soil.grid.build_pairs_moved`,
     same list as a full search), otherwise the full :func:`soil.grid.build_pairs` is
-    cheaper (measured on the default bed: 94 / 312 / 504 us with 0 / 30 / 60 % of the
-    particles moved at random, 367 us for the full search). The flags are cleared.
+    cheaper (measured on the default bed: 95 / 254 / 385 us with 0 / 30 / 60 % of the
+    particles moved at random, 357 us for the full search). The flags are cleared.
     """
     bin_particles(P, n, prm, cell_start, cell_list, cell_idx)
     n_moved = 0
