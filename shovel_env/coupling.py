@@ -301,12 +301,18 @@ class DemBackend(_Backend):
         """Back to the start of an episode with a fresh bed (and a new variation field)."""
         import soil
 
-        if self.sim is None or variation > 0.0 or self._variation > 0.0:
+        if self.sim is None:
             self.sim = soil.SoilSim(
-                self.bed, tools=[self.tool], variation=variation, rng=rng, threads=self.soil_threads
+                self.bed,
+                tools=[self.tool],
+                variation=variation,
+                rng=rng,
+                threads=self.soil_threads,
+                walls=SOIL_WALLS,
             )
         else:
-            self.sim.reset()
+            # A copy of the template, with a new variation field drawn from rng.
+            self.sim.reset(variation=variation, rng=rng)
         self._variation = variation
         self.n_dem = self.steps.n_dem(self.sim.dt_s)
         self.bed_xy = self.bed.positions_m.copy()

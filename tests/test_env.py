@@ -419,3 +419,17 @@ def test_constant_optimum_episode_tills_the_bin() -> None:
     print(f"depth {np.mean(depths):.1f} mm (paper 102.66), pitch {pitches[-1]:.1f} mm (193.5)")
     assert pitches[-1] == pytest.approx(192.9, abs=0.2)
     assert np.mean(depths) > 90.0
+
+
+def test_bin_start_is_a_free_face() -> None:
+    """The soil's left wall is off (coupling.SOIL_WALLS): with a rigid wall behind the first
+    bites, the knife's backward sweep compacted the soil against it and stalled the crank at
+    the drive's 1500 N m limit for about 0.9 s in a test run; a field has open ground there."""
+    from soil import layout
+
+    env = gym.make("ShovelSoil-v0", **SHORT_DEM)
+    env.reset(seed=0)
+    prm = env.unwrapped.sim.sim.prm
+    assert prm[layout.P_WALL_L] == 0.0 and prm[layout.P_WALL_F] == 1.0
+    env.reset(seed=1)  # reset keeps the same walls (it reuses the SoilSim)
+    assert env.unwrapped.sim.sim.prm[layout.P_WALL_L] == 0.0
