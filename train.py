@@ -102,8 +102,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     if env_kwargs["backend"] == "dem" and args.timesteps is None:
         print(
-            "The default DEM run is sized to finish in under 20 minutes on a 2-core laptop; "
-            "the headline result needs --timesteps 200000 (see README).",
+            "The default DEM run is 2048 steps: at the ~2 env steps/s per worker that "
+            "`python -m shovel_env.bench_env` measures, expect roughly 10 minutes of training "
+            "plus the baseline evaluation (an estimate; this default has not been timed yet). "
+            "A useful DEM policy needs far more steps (see README).",
             flush=True,
         )
 
