@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--out", type=Path, default=Path("runs/ppo"))
     ap.add_argument("--env-kwargs", nargs="*", default=None)
     ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
-    ap.add_argument("--eval-episodes", type=int, default=5)
+    ap.add_argument("--eval-episodes", type=int, default=2)
     ap.add_argument("--eval-freq", type=int, default=None, help="env steps between evals")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
@@ -138,11 +138,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     n_steps = int(hp.get("n_steps", 2048))
-    eval_freq = args.eval_freq or max(n_steps * n_envs, timesteps // 4)
+    # A DEM episode costs about a minute of wall time: evaluate less often, on one seed.
+    slow = env_kwargs["backend"] == "dem"
+    eval_freq = args.eval_freq or max(n_steps * n_envs, timesteps // (2 if slow else 4))
+    eval_episodes_cb = 1 if slow else 2
     callbacks = [
         EvalCallback(
             eval_env,
-            n_eval_episodes=2,
+            n_eval_episodes=eval_episodes_cb,
             eval_freq=max(eval_freq // n_envs, 1),
             best_model_save_path=str(out / "best"),
             log_path=str(out / "eval_log"),
