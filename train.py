@@ -102,10 +102,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     if env_kwargs["backend"] == "dem" and args.timesteps is None:
         print(
-            "The default DEM run is 2048 steps: at the ~2 env steps/s per worker that "
-            "`python -m shovel_env.bench_env` measures, expect roughly 10 minutes of training "
-            "plus the baseline evaluation (an estimate; this default has not been timed yet). "
-            "A useful DEM policy needs far more steps (see README).",
+            "The default DEM run (2048 steps, then every baseline on 2 seeds) took about 27 "
+            "minutes on a 2-core machine: 12 of training, 14 of evaluation (README). "
+            "A useful DEM policy needs far more steps.",
             flush=True,
         )
 
