@@ -46,3 +46,12 @@ def save_figure(fig: Any, path: str | os.PathLike, **kwargs: Any) -> Path:
     """Save a matplotlib figure whole or not at all (format from the suffix)."""
     fmt = Path(path).suffix.lstrip(".") or "png"
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, **kwargs))
+
+
+def print_results(res: dict[str, Any], as_json: bool, width: int = 24) -> None:
+    """Print a benchmark's figures: one JSON object, or aligned ``name value`` lines."""
+    if as_json:
+        print(json.dumps(res))
+        return
+    for key, val in res.items():
+        print(f"{key:{width}s} {val:.4g}" if isinstance(val, float) else f"{key:{width}s} {val}")

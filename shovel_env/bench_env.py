@@ -12,12 +12,13 @@ and the share of a coupled step spent in the pymunk linkage and in the DEM.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
 import sys
 import time
+
+from shovel_env._io import print_results
 
 
 def run(steps: int = 60, repeats: int = 3, backend: str = "dem") -> dict:
@@ -102,11 +103,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--backend", default="dem", choices=["dem", "regression"])
     args = ap.parse_args(argv)
     res = run(args.steps, args.repeats, args.backend)
-    if args.json:
-        print(json.dumps(res))
-    else:
-        for k, v in res.items():
-            print(f"{k:20s} {v:.4g}" if isinstance(v, float) else f"{k:20s} {v}")
+    print_results(res, args.json, width=20)
 
 
 if __name__ == "__main__":

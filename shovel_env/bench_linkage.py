@@ -11,13 +11,13 @@ distributed load of 10 point loads held on the knife, and the ratio against a ba
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import statistics
 import time
 
 import numpy as np
 
+from shovel_env._io import print_results
 from shovel_env.linkage import Linkage
 
 
@@ -58,11 +58,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args(argv)
     res = run(args.repeats)
-    if args.json:
-        print(json.dumps(res))
-    else:
-        for key, val in res.items():
-            print(f"{key:32s} {val:.4g}" if isinstance(val, float) else f"{key:32s} {val}")
+    print_results(res, args.json, width=32)
 
 
 if __name__ == "__main__":

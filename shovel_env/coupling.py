@@ -294,7 +294,6 @@ class DemBackend(_Backend):
         )
         self.soil_threads = soil_threads
         self.sim = None
-        self._variation = 0.0
         self._rng = None
 
     def reset(self, variation: float = 0.0, rng: np.random.Generator | None = None) -> None:
@@ -313,8 +312,6 @@ class DemBackend(_Backend):
         else:
             # A copy of the template, with a new variation field drawn from rng.
             self.sim.reset(variation=variation, rng=rng)
-        self._variation = variation
-        self.n_dem = self.steps.n_dem(self.sim.dt_s)
         self.bed_xy = self.bed.positions_m.copy()
         self.bed_r = self.bed.radii_m.copy()
         self.drive.forward_mps = 0.0

@@ -272,6 +272,7 @@ class ShovelSoilEnv(gym.Env):
         self._set = (0.0, 0.0)
         self._loads = (0.0, 0.0, 0.0, 0.0)
         self._depth_m = 0.0
+        self._untilled_area = 0.0
         self._history = []
         self._bonds_broken = 0
         self._started = True
@@ -350,7 +351,7 @@ class ShovelSoilEnv(gym.Env):
             "x_m": float(self._x() - sim.x_start_m),
             "sim_time_s": float(rec.sim_time_s) if rec is not None else 0.0,
             "bonds_broken": int(self._bonds_broken),
-            "untilled_area_m2": float(getattr(self, "_untilled_area", 0.0)) if rec else 0.0,
+            "untilled_area_m2": float(self._untilled_area),
             "action_clipped": int(clipped),
         }
         for k in REWARD_TERMS:
