@@ -1,20 +1,22 @@
 """Evaluate policies on ShovelSoil-v0, every one on the same seeds.
 
     python -m agents.evaluate --model runs/ppo/model.zip --episodes 10 --json out.json \
-        [--backend dem] [--env-kwargs key=value ...] [--seed 1000] [--plots DIR]
+        [--backend dem] [--env-kwargs key=value ...] [--seed 1000] [--plots DIR] \
+        [--jobs 2] [--only PPO "regression optimum" ...]
 
 Reports per policy: mean return with a 95 % confidence interval (Student t over
 episodes), mean and peak shaft torque and bending moment, time to till the bin, tilled
 depth and bite pitch. Policies: the PPO model (if given, with the ``vecnormalize.pkl``
 beside it), the paper's regression optimum and field points as constants, the best
 constant of a sweep CSV (``--sweep-csv``, from ``python -m agents.sweep``), the load
-feedback controller and random actions.
+feedback controller and random actions. ``--only`` keeps the policies whose names contain
+one of the given strings; ``--jobs N`` runs the episodes in N worker processes (one numba
+thread each; the results are the same as with one job: each episode is seeded).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -31,26 +33,10 @@ from agents.policies import (
     SB3Policy,
     paper_baselines,
 )
-from shovel_env._io import save_figure, write_json
+from shovel_env._io import parse_kv, save_figure, write_json
 
 #: Held-out evaluation seeds start here (training uses seeds below 10 000).
 EVAL_SEED0 = 1_000_000
-
-
-def parse_kv(items: list[str] | None) -> dict[str, Any]:
-    """``key=value`` strings to a dict; values parsed as JSON where possible."""
-    out: dict[str, Any] = {}
-    for item in items or []:
-        if "=" not in item:
-            raise ValueError(f"--env-kwargs item {item!r} must look like key=value")
-        k, v = item.split("=", 1)
-        try:
-            out[k] = json.loads(v)
-        except json.JSONDecodeError:
-            out[k] = v
-        if isinstance(out[k], list):
-            out[k] = tuple(out[k])
-    return out
 
 
 def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> dict[str, Any]:
@@ -258,6 +244,47 @@ def plot_learning_curve(eval_log_dir: str | Path, path: Path) -> Path | None:
     return out
 
 
+def _episode_task(task: tuple) -> tuple[str, int, dict[str, Any]]:
+    """Worker: one episode of the named default policy (policies are rebuilt here: a
+    loaded SB3 model does not travel between processes)."""
+    model, sweep_csv, name, env_kwargs, seed = task
+    pol = next(p for p in default_policies(model, sweep_csv) if p.name == name)
+    env = gym.make("ShovelSoil-v0", **env_kwargs)
+    try:
+        return name, seed, run_episode(env, pol, seed)
+    finally:
+        env.close()
+
+
+def evaluate_parallel(
+    model: str | None,
+    sweep_csv: str | None,
+    names: list[str],
+    env_kwargs: dict[str, Any],
+    episodes: int,
+    seed0: int = EVAL_SEED0,
+    jobs: int = 2,
+) -> dict[str, dict[str, Any]]:
+    """:func:`evaluate` of the named :func:`default_policies` in ``jobs`` processes.
+
+    Every (policy, seed) episode is an independent task; the summaries equal those of a
+    serial run (episodes are deterministic given the seed).
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ValueError(f"jobs={jobs!r} must be an integer >= 1")
+    tasks = [(model, sweep_csv, n, env_kwargs, seed0 + k) for k in range(episodes) for n in names]
+    eps: dict[str, dict[int, dict]] = {n: {} for n in names}
+    ctx = mp.get_context("forkserver")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as ex:
+        for name, seed, ep in ex.map(_episode_task, tasks):
+            eps[name][seed] = ep
+            print(f"  {name}: seed {seed} return {ep['return']:.2f}", file=sys.stderr)
+    return {n: summarise([eps[n][s] for s in sorted(eps[n])]) for n in names}
+
+
 def default_policies(model: str | None, sweep_csv: str | None) -> list[Any]:
     """PPO (if a model is given), the paper's constants, the sweep's best, feedback, random."""
     pols: list[Any] = []
@@ -285,14 +312,27 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=EVAL_SEED0)
     ap.add_argument("--sweep-csv", default=None)
     ap.add_argument("--plots", default=None, help="folder for the episode plot")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes for the episodes")
+    ap.add_argument("--only", nargs="*", default=None,
+                    help="keep the policies whose names contain one of these strings")
     args = ap.parse_args(argv)
     kw = parse_kv(args.env_kwargs)
     if args.backend:
         kw["backend"] = args.backend
     if args.episodes < 1:
         raise SystemExit(f"--episodes {args.episodes} must be at least 1")
+    if args.jobs < 1:
+        raise SystemExit(f"--jobs {args.jobs} must be at least 1")
     pols = default_policies(args.model, args.sweep_csv)
-    res = evaluate(pols, kw, args.episodes, args.seed)
+    if args.only:
+        pols = [p for p in pols if any(s in p.name for s in args.only)]
+        if not pols:
+            raise SystemExit(f"--only {args.only}: no policy name contains any of these")
+    if args.jobs > 1:
+        res = evaluate_parallel(args.model, args.sweep_csv, [p.name for p in pols], kw,
+                                args.episodes, args.seed, args.jobs)
+    else:
+        res = evaluate(pols, kw, args.episodes, args.seed)
     print(format_table(res))
     if args.json:
         write_json(args.json, {"env_kwargs": kw, "seed0": args.seed, "results": res})

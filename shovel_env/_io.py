@@ -55,3 +55,19 @@ def print_results(res: dict[str, Any], as_json: bool, width: int = 24) -> None:
         return
     for key, val in res.items():
         print(f"{key:{width}s} {val:.4g}" if isinstance(val, float) else f"{key:{width}s} {val}")
+
+
+def parse_kv(items: list[str] | None) -> dict[str, Any]:
+    """``key=value`` strings to a dict; values parsed as JSON where possible."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"--env-kwargs item {item!r} must look like key=value")
+        k, v = item.split("=", 1)
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+        if isinstance(out[k], list):
+            out[k] = tuple(out[k])
+    return out

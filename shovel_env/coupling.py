@@ -40,6 +40,11 @@ from shovel_env.linkage import Linkage
 #: bites it would compact and jam (the motor's torque limit was reached in a test run);
 #: in a field the first bites throw soil back onto open ground.
 SOIL_WALLS = ("floor", "right")
+#: The env's default soil: the paper's own EDEM micro-parameters (Table 3). The set
+#: calibrated on the 100-400 kPa direct shear ("sandy_clay_loam") is stiff and weak enough
+#: to be brittle at cutting stresses: with it the plane bed splits from the knife to the
+#: floor at every entry (README, "The soil in the cutting regime").
+DEFAULT_SOIL_PARAMS = "paper_table3"
 #: Soil columns (along x) in which the tilled depth is tracked, m.
 COLUMN_WIDTH_M = 0.01
 #: A particle counts as loosened (tilled) once it has moved this many radii from its bed
@@ -267,10 +272,11 @@ class DemBackend(_Backend):
         steps: TimeSteps,
         bin_length_m: float,
         drive: DriveResponse,
-        soil_params: str = "sandy_clay_loam",
+        soil_params: str = DEFAULT_SOIL_PARAMS,
         bin_depth_m: float = 0.2,
         bed_seed: int = 0,
         soil_threads: int | None = 1,
+        side_restraint: bool | dict = True,
     ) -> None:
         import soil  # the DEM is only needed by this backend
 
@@ -293,6 +299,16 @@ class DemBackend(_Backend):
             points_local_m=pts, width_m=widths, thickness_m=self.link.knife.thickness_m
         )
         self.soil_threads = soil_threads
+        #: The soil beside the knife's strip (soil.SideRestraint), strip width = the
+        #: knife's widest segment; ``side_restraint`` True takes its defaults, a dict
+        #: overrides them; False/None runs the bare plane bed.
+        if isinstance(side_restraint, dict):
+            self.side = soil.SideRestraint(
+                **{"strip_width_m": float(np.max(knife_w)), **side_restraint})
+        elif side_restraint:
+            self.side = soil.SideRestraint(strip_width_m=float(np.max(knife_w)))
+        else:
+            self.side = None
         self.sim = None
         self._rng = None
 
@@ -308,6 +324,7 @@ class DemBackend(_Backend):
                 rng=rng,
                 threads=self.soil_threads,
                 walls=SOIL_WALLS,
+                side=self.side,
             )
         else:
             # A copy of the template, with a new variation field drawn from rng.

@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from shovel_env.coupling import (
     COLUMN_WIDTH_M,
+    DEFAULT_SOIL_PARAMS,
     DemBackend,
     DriveResponse,
     RegressionBackend,
@@ -141,10 +142,11 @@ class ShovelSoilEnv(gym.Env):
         backend: str = "dem",
         forward_speed_range_mps: tuple[float, float] = MACHINE_FORWARD_MPS,
         shaft_speed_range_rpm: tuple[float, float] = MACHINE_SHAFT_RPM,
-        soil_params: str = "sandy_clay_loam",
+        soil_params: str = DEFAULT_SOIL_PARAMS,
         soil_variation: float = 0.15,
         bin_length_m: float = 3.5,
         bed_seed: int = 0,
+        side_restraint: bool | dict = True,
         control_dt_s: float = 0.1,
         multibody_dt_s: float = 1e-3,
         render_mode: str | None = None,
@@ -188,6 +190,7 @@ class ShovelSoilEnv(gym.Env):
                 drive,
                 soil_params=soil_params,
                 bed_seed=bed_seed,
+                side_restraint=side_restraint,
             )
         else:
             self.sim = RegressionBackend(linkage_kwargs, self.steps, bin_length_m, drive)

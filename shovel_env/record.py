@@ -22,8 +22,8 @@ from shovel_env._io import atomic_write
 
 def main(argv: list[str] | None = None) -> Path:
     """Command-line entry point; returns the written path."""
-    from agents.evaluate import parse_kv
     from agents.policies import ConstantPolicy, LoadFeedbackPolicy, RandomPolicy, SB3Policy
+    from shovel_env._io import parse_kv
 
     ap = argparse.ArgumentParser(description="record an episode to GIF or MP4")
     ap.add_argument("--out", type=Path, default=Path("episode.gif"))

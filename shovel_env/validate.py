@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 
 from shovel_env._io import save_figure, write_json, write_text
+from shovel_env.coupling import DEFAULT_SOIL_PARAMS
 from shovel_env.regression import PAPER_OPTIMUM, TABLE6
 from shovel_env.shapes import SHAPES
 
@@ -767,7 +768,8 @@ def validate(cfg: Settings, progress: Progress | None = None) -> tuple[dict[str,
             quick=cfg.quick,
             seeds=cfg.seeds,
             settings={k: v for k, v in cfg.__dict__.items()},
-            env=dict(backend="dem", soil_variation=0.0, soil_params="sandy_clay_loam"),
+            env=dict(backend="dem", soil_variation=0.0, soil_params=DEFAULT_SOIL_PARAMS,
+                     side_restraint=True),
             paper="Gao, Jin, Ai, Sensors 2024, 24, 868",
             load_statistic=PAPER_LOAD_STATISTIC,
             load_statistic_note=(

@@ -15,13 +15,14 @@ Typical use::
 
 from .bed import Bed, build_bed, cache_dir
 from .params import SoilParams, get_params, param_set_names
-from .sim import SoilSim
+from .sim import SideRestraint, SoilSim
 from .tools import Loads, Tool
 
 __all__ = [
     "Bed",
     "Loads",
     "SoilParams",
+    "SideRestraint",
     "SoilSim",
     "Tool",
     "build_bed",

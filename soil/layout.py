@@ -100,10 +100,16 @@ NPRM = 33
     C_NWAKE,
     C_NSLEEP,
     C_SWAP,
-) = range(14)
-NCNT = 14
+    C_BREAK_SIDE,
+) = range(15)
+NCNT = 15
 # C_SWAP: 1 when the driver's last rebuild left the pair list in the new_ij / new_h buffers
 # (the driver swaps the two buffers instead of copying; SoilSim swaps the attributes)
+
+# side-restraint floats per particle (SoilSim.side; see soil.step.side_forces): anchor
+# position, spring stiffness (N/m), dashpot (N s/m), failure displacement (m), 1 = intact
+SD_X0, SD_Y0, SD_K, SD_C, SD_DF, SD_ON = range(6)
+NSD = 6
 
 ERR_PAIR_CAPACITY = 1
 ERR_NONFINITE = 2

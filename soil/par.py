@@ -76,6 +76,7 @@ from .step import (
     rebuild,
     rebuild_into,
     refresh_active,
+    side_forces,
     sleep_update,
     tool_forces,
 )
@@ -190,7 +191,7 @@ def _sum_walls_kick(P, wall_h, act_p, nact, prm, dt, ldamp, buf, nch):
 @njit_serial
 def advance_kernel_par(
     nsub, dt, P, Q, pair_ij, pair_h, new_ij, new_h, bond_ij, bond_p, bond_f, bond_st,
-    seg, seg_i, tool_q, segw, th_t, th_r, wall_h, seg_load, act_p, act_pair, act_bond,
+    seg, seg_i, tool_q, segw, th_t, th_r, wall_h, side, seg_load, act_p, act_pair, act_bond,
     cell_start, cell_list, cell_idx, dmin, prm, cnt, tmp_ij, row, buf,
 ):
     """:func:`soil.step.advance_kernel` with the particle, pair and bond loops in parallel.
@@ -206,6 +207,7 @@ def advance_kernel_par(
     ldamp = prm[P_LDAMP]
     sleep_on = prm[P_SLEEP] != 0.0
     every = max(int(prm[P_SLEEP_EVERY]), 1)
+    side_on = side.shape[0] > 0
     if cnt[C_NPAIR] < 0:
         rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
                 tmp_ij, row, cnt)
@@ -233,6 +235,9 @@ def advance_kernel_par(
             count_breaks(Q, bond_ij, bond_st, act_bond, cnt[C_NACT_BOND], cnt)
         tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, cell_list,
                     dt, cnt)
+        if side_on:
+            # serial: one cheap pass over the awake particles (adds to P before the buffers)
+            side_forces(P, side, act_p, cnt[C_NACT_P], cnt)
         nbad = _sum_walls_kick(P, wall_h, act_p, cnt[C_NACT_P], prm, dt, ldamp, buf, nch)
         if nbad > 0:
             cnt[C_ERR] = ERR_NONFINITE

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -13,6 +14,8 @@ from ._jit import set_threads
 from .grid import grid_params
 from .params import SoilParams
 from .step import advance_kernel, rebuild, refresh_active
+
+__all__ = ["SideRestraint", "SoilSim", "variation_field"]
 from .tools import Loads, Tool, pack_tools
 
 #: Sleeping thresholds (documented in soil.step and docs/soil.md).
@@ -32,6 +35,9 @@ GRID_HEADROOM_M = 0.5
 #: Correlation length of the soil-variation random field along the bin (m).
 VARIATION_LENGTH_M = 0.25
 VARIATION_MODES = 32
+#: Side restraint: particles with centres within this many mean radii of the floor are
+#: bonded to it (SideRestraint.floor_bond).
+FLOOR_BOND_RADII = 2.5
 
 
 def variation_field(x_m: np.ndarray, variation: float, rng: np.random.Generator) -> np.ndarray:
@@ -47,6 +53,84 @@ def variation_field(x_m: np.ndarray, variation: float, rng: np.random.Generator)
     phi = rng.uniform(0.0, 2.0 * math.pi, VARIATION_MODES)
     g = math.sqrt(2.0 / VARIATION_MODES) * np.cos(np.outer(x_m, k) + phi).sum(axis=1)
     return np.exp(variation * g - 0.5 * variation**2)
+
+
+@dataclass(frozen=True)
+class SideRestraint:
+    """The soil beside the modelled strip (the third dimension a plane model lacks).
+
+    The plane slab stands for a strip of soil as wide as the tool, ``strip_width_m``. In
+    the real bin that strip is held on both sides by soil that is not modelled; a block
+    of the strip can only move if it shears the two side faces. Without that support a
+    plane bonded bed is a free-standing wall: a knife entry breaks it off down to the
+    bin floor (docs/soil.md, "Side restraint"). Each particle is therefore tied to its
+    position at bond formation by a spring-dashpot that breaks for good when the
+    particle has moved ``failure_displacement_m``; the force at failure is the shear
+    strength of the two side faces that the particle stands for:
+
+        F_fail,i = 2 tau(z_i) A_i slab / strip_width_m,
+        tau(z) = cohesion_Pa + K0 rho_b g z tan(phi),  K0 = 1 - sin(phi) (Jaky),
+
+    with ``A_i`` the particle's share of the bed's plane area (by r_i^2), ``rho_b`` the
+    slab's bulk density, z the depth below the surface; stiffness
+    ``k_i = F_fail,i / failure_displacement_m``, dashpot ``2 damping_ratio sqrt(k_i m_i)``.
+    The soil-variation field scales ``F_fail`` and ``k`` as it scales the bonds.
+
+    With ``floor_bond`` the particles whose centre lies within ``FLOOR_BOND_RADII`` mean
+    radii of the bin floor are instead tied to the floor by a bond of the soil's own
+    normal stiffness and strength (``k = k_n A_B``, breaking at the extension
+    ``sigma_c / k_n``): the bed is compacted on its floor and does not slide or lift off
+    it as one body (a plane bed held only by gravity and floor friction does, under a
+    knife load of its own weight per unit slab).
+
+    Args:
+        strip_width_m: real width of the strip the slab stands for (m), > 0: the tool's.
+        cohesion_Pa: shear strength intercept of the side faces (Pa), >= 0; default the
+            paper's direct-shear cohesion (FACTS: 24.41 kPa).
+        friction_angle_deg: friction angle (deg) in [0, 60); default the paper's 31.62.
+        failure_displacement_m: displacement at which a tie breaks (m), > 0; ``None``
+            (default) takes one mean particle radius: a particle that has left its site
+            in the packing, the displacement at which the env also counts it as loosened.
+        damping_ratio: dashpot as a fraction of critical, in [0, 1].
+        floor_bond: bond the bottom layer to the floor (see above).
+    """
+
+    strip_width_m: float
+    cohesion_Pa: float = 24.41e3
+    friction_angle_deg: float = 31.62
+    failure_displacement_m: float | None = None
+    damping_ratio: float = 0.3
+    floor_bond: bool = True
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("strip_width_m", self.strip_width_m, 0.0, math.inf, False),
+            ("cohesion_Pa", self.cohesion_Pa, 0.0, math.inf, True),
+            ("friction_angle_deg", self.friction_angle_deg, 0.0, 60.0, True),
+            ("damping_ratio", self.damping_ratio, 0.0, 1.0, True),
+        )
+        for name, v, lo, hi, lo_ok in checks:
+            ok = isinstance(v, (int, float)) and math.isfinite(v) and v <= hi
+            ok = ok and (v >= lo if lo_ok else v > lo)
+            if not ok:
+                rng = f"[{lo}, {hi}]" if lo_ok else f"({lo}, {hi}]"
+                raise ValueError(f"SideRestraint {name}={v!r} must be in {rng}")
+        d_f = self.failure_displacement_m
+        if d_f is not None and not (isinstance(d_f, (int, float)) and math.isfinite(d_f)
+                                    and d_f > 0):
+            raise ValueError(
+                f"SideRestraint failure_displacement_m={d_f!r} must be None or in (0, inf)")
+        if not isinstance(self.floor_bond, bool):
+            raise ValueError(f"SideRestraint floor_bond={self.floor_bond!r} must be True or False")
+
+    def failure_force_N(self, depth_m: np.ndarray, area_m2: np.ndarray, slab_m: float,
+                        bulk_density_kg_m3: float, gravity_m_s2: float) -> np.ndarray:
+        """Force at failure of each particle's tie (N, slab units)."""
+        phi = math.radians(self.friction_angle_deg)
+        k0 = 1.0 - math.sin(phi)
+        sig_v = bulk_density_kg_m3 * gravity_m_s2 * np.clip(depth_m, 0.0, None)
+        tau = self.cohesion_Pa + k0 * sig_v * math.tan(phi)
+        return 2.0 * tau * area_m2 * slab_m / self.strip_width_m
 
 
 class SoilSim:
@@ -69,6 +153,8 @@ class SoilSim:
             results are bit-identical for the same seed.
         local_damping: Cundall local damping factor in [0, 1) (0 in normal use; the bed
             builder uses it to settle quickly).
+        side: a :class:`SideRestraint` (the soil beside the strip, for cutting runs), or
+            ``None`` (default: no side support, as in the virtual laboratory tests).
     """
 
     def __init__(
@@ -82,8 +168,12 @@ class SoilSim:
         walls: tuple[str, ...] = ("floor", "left", "right"),
         threads: int | None = None,
         local_damping: float = 0.0,
+        side: SideRestraint | None = None,
     ) -> None:
         p: SoilParams = bed.params
+        if not (side is None or isinstance(side, SideRestraint)):
+            raise ValueError(f"side={side!r} must be a soil.SideRestraint or None")
+        self.side_restraint = side
         self.params = p
         self.bed = bed
         self.tools = list(tools)
@@ -130,6 +220,7 @@ class SoilSim:
         Q[:, L.AWAKE] = 0 if (sleep and at_rest) else 1
         Q[:, L.MOVED] = 1  # the first build searches from every particle
         self.P, self.Q = P, Q
+        self._init_side(side, m)
 
         # -- bonds
         bij = bed.bond_ij.astype(np.int64).reshape(-1, 2)
@@ -159,7 +250,7 @@ class SoilSim:
             self._bond_mstar = self._bond_istar = np.zeros(0)
         self.bond_ij = bij
         self.bond_p = bp
-        self._apply_scale(scale)
+        self._apply_scale(scale, self._particle_scale)
         self.bond_f = np.zeros((nb, L.NBF))
         self.bond_f[:, L.BF_S] = bed.bond_shear_N if nb else 0.0
         self.bond_st = np.zeros(nb, dtype=np.int64)
@@ -241,7 +332,10 @@ class SoilSim:
 
     # ------------------------------------------------------------------ variation
     def _variation_scale(self, variation: float, rng) -> np.ndarray:
-        """The per-bond scale factors of a variation field (ones when variation is 0)."""
+        """The per-bond scale factors of a variation field (ones when variation is 0).
+
+        The same field evaluated at the particles' bed positions is left in
+        ``self._particle_scale`` (for the side restraint)."""
         if not (isinstance(variation, (int, float)) and np.isfinite(variation)
                 and 0.0 <= variation <= 1.0):
             raise ValueError(f"variation={variation!r} must be in [0, 1]")
@@ -253,11 +347,46 @@ class SoilSim:
             gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
             pos = bed.positions_m
             xm = 0.5 * (pos[bed.bond_ij[:, 0], 0] + pos[bed.bond_ij[:, 1], 0])
-            return variation_field(xm, variation, gen)
+            f = variation_field(np.concatenate([xm, pos[:, 0]]), variation, gen)
+            self._particle_scale = f[nb:]
+            return f[:nb]
+        self._particle_scale = np.ones(bed.n_particles)
         return np.ones(nb)
 
-    def _apply_scale(self, scale: np.ndarray) -> None:
-        """Bond stiffness, damping and strength scaled by ``scale``; time step checked."""
+    def _init_side(self, side: SideRestraint | None, mass_kg: np.ndarray) -> None:
+        """Unscaled side-restraint ties (see :class:`SideRestraint`)."""
+        n = self.n
+        if side is None or n == 0:
+            self.side = np.zeros((0, L.NSD))
+            self._side_k0 = self._side_m = np.zeros(0)
+            return
+        bed, p = self.bed, self.params
+        r = bed.radii_m.astype(np.float64)
+        plane_area = bed.length_m * bed.depth_m
+        area = plane_area * r**2 / float((r**2).sum())
+        slab = p.slab_thickness_m
+        rho_b = float(mass_kg.sum()) / (plane_area * slab)
+        pos = bed.positions_m
+        f_fail = side.failure_force_N(-pos[:, 1], area, slab, rho_b, p.gravity_m_s2)
+        d_f = side.failure_displacement_m or p.radius_m
+        sd = np.zeros((n, L.NSD))
+        sd[:, L.SD_X0] = pos[:, 0]
+        sd[:, L.SD_Y0] = pos[:, 1]
+        sd[:, L.SD_DF] = d_f
+        sd[:, L.SD_ON] = 1.0
+        k = f_fail / d_f
+        if side.floor_bond:
+            low = pos[:, 1] < -bed.depth_m + FLOOR_BOND_RADII * p.radius_m
+            area_b = math.pi * (p.bonding_ratio * r[low]) ** 2
+            k[low] = p.bond_kn_Pa_m * area_b
+            sd[low, L.SD_DF] = p.bond_sigma_Pa / p.bond_kn_Pa_m
+        self.side = sd
+        self._side_k0 = k
+        self._side_m = mass_kg
+
+    def _apply_scale(self, scale: np.ndarray, particle_scale: np.ndarray) -> None:
+        """Bond stiffness, damping and strength scaled by ``scale`` (and the side ties by
+        ``particle_scale``); time step checked."""
         p = self.params
         s_max = float(scale.max()) if scale.size else 1.0
         dt_max = p.stable_dt_s(max(s_max, 1.0))
@@ -282,6 +411,15 @@ class SoilSim:
             bp[:, L.B_CB] = 2.0 * z * np.sqrt(bp[:, L.B_KB] * self._bond_istar)
             bp[:, L.B_SIG] = p.bond_sigma_Pa * scale
             bp[:, L.B_TAU] = p.bond_tau_Pa * scale
+        self._apply_side(particle_scale)
+
+    def _apply_side(self, particle_scale: np.ndarray) -> None:
+        """Side-tie stiffness and dashpot scaled by ``particle_scale``."""
+        if self.side.shape[0]:
+            k = self._side_k0 * particle_scale
+            self.side[:, L.SD_K] = k
+            z = self.side_restraint.damping_ratio
+            self.side[:, L.SD_C] = 2.0 * z * np.sqrt(k * self._side_m)
 
     # ------------------------------------------------------------------ stepping
     def _check_error(self) -> None:
@@ -341,7 +479,7 @@ class SoilSim:
         args = (
             nsub, dt, self.P, self.Q, self.pair_ij, self.pair_h, self.new_ij, self.new_h,
             self.bond_ij, self.bond_p, self.bond_f, self.bond_st, self.seg, self.seg_i,
-            self.tool_q, self.segw, self.th_t, self.th_r, self.wall_h, self.seg_load,
+            self.tool_q, self.segw, self.th_t, self.th_r, self.wall_h, self.side, self.seg_load,
             self.act_p, self.act_pair, self.act_bond, self.cell_start, self.cell_list,
             self.cell_idx, self.dmin, self.prm, self.cnt, self.tmp_ij, self.row,
         )
@@ -387,7 +525,8 @@ class SoilSim:
 
     # ------------------------------------------------------------------ state
     _STATE = ("P", "Q", "pair_ij", "pair_h", "bond_f", "bond_st", "th_t", "th_r", "wall_h",
-              "act_p", "act_pair", "act_bond", "cnt", "cell_start", "cell_list", "cell_idx")
+              "act_p", "act_pair", "act_bond", "cnt", "cell_start", "cell_list", "cell_idx",
+              "side")
 
     def copy_state(self) -> dict:
         """A deep copy of the dynamic state (restore with :meth:`restore_state`)."""
@@ -414,8 +553,11 @@ class SoilSim:
             rng: numpy Generator or int seed of the new field (required if variation > 0).
         """
         if variation is not None:
-            self._apply_scale(self._variation_scale(variation, rng))
+            scale = self._variation_scale(variation, rng)
+            self._apply_scale(scale, self._particle_scale)
         self.restore_state(self._initial)
+        # the ties' state is in the copy, their (field-scaled) stiffness is not
+        self._apply_side(self._particle_scale)
 
     # ------------------------------------------------------------------ read-outs
     @property
@@ -483,6 +625,18 @@ class SoilSim:
     def bonds_broken_shear(self) -> int:
         """Bonds broken in shear since construction (or the restored state)."""
         return int(self.cnt[L.C_BREAK_S])
+
+    @property
+    def side_ties_broken(self) -> int:
+        """Side-restraint ties broken since construction (or the restored state)."""
+        return int(self.cnt[L.C_BREAK_SIDE])
+
+    @property
+    def side_intact(self) -> np.ndarray:
+        """(N,) bool, particles still held by an intact side tie (all False without one)."""
+        if self.side.shape[0] == 0:
+            return np.zeros(self.n, dtype=bool)
+        return self.side[:, L.SD_ON] != 0.0
 
     @property
     def bond_status(self) -> np.ndarray:

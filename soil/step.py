@@ -48,6 +48,7 @@ from .layout import (
     BOND_SHEAR,
     BOND_TENSION,
     C_BREAK_S,
+    C_BREAK_SIDE,
     C_BREAK_T,
     C_ERR,
     C_LATE_WAKE,
@@ -120,6 +121,12 @@ from .layout import (
     S_HALF,
     S_PRED,
     S_TOOL,
+    SD_C,
+    SD_DF,
+    SD_K,
+    SD_ON,
+    SD_X0,
+    SD_Y0,
     SW_AX,
     SW_AY,
     SW_BX,
@@ -665,6 +672,36 @@ def wall_forces(P, wall_h, act_p, nact, prm, dt):
 
 
 @njit_serial
+def side_forces(P, side, act_p, nact, cnt):
+    """Side restraint: the soil beside the modelled strip, holding each particle by a
+    brittle spring-dashpot to its position at bond formation (plane model only).
+
+    The plane slab stands for a strip of soil one tool width wide; in the real bin the
+    soil on both sides of that strip (not modelled) holds it by shear on the two side
+    faces. Each intact particle ``i`` feels ``F = -k_i (x - x0_i) - c_i v_i`` (v the
+    half-step velocity, as for the bonds) until ``|x - x0_i|`` reaches the failure
+    displacement, when the restraint breaks for good (counted in ``C_BREAK_SIDE``).
+    ``k_i`` is set so that the force at failure equals the shear strength of the side
+    faces that particle stands for (see :class:`soil.SideRestraint`).
+    """
+    for k in range(nact):
+        i = act_p[k]
+        if side[i, SD_ON] == 0.0:
+            continue
+        dx = P[i, X] - side[i, SD_X0]
+        dy = P[i, Y] - side[i, SD_Y0]
+        df = side[i, SD_DF]
+        if dx * dx + dy * dy >= df * df:
+            side[i, SD_ON] = 0.0
+            cnt[C_BREAK_SIDE] += 1
+            continue
+        kk = side[i, SD_K]
+        cc = side[i, SD_C]
+        P[i, FX] -= kk * dx + cc * P[i, VX]
+        P[i, FY] -= kk * dy + cc * P[i, VY]
+
+
+@njit_serial
 def kick(P, act_p, nact, dt, local_damping):
     """Second half kick v += dt/2 F/m, with optional Cundall local damping.
 
@@ -788,7 +825,7 @@ def sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, se
 @njit_serial
 def advance_kernel(
     nsub, dt, P, Q, pair_ij, pair_h, new_ij, new_h, bond_ij, bond_p, bond_f, bond_st,
-    seg, seg_i, tool_q, segw, th_t, th_r, wall_h, seg_load, act_p, act_pair, act_bond,
+    seg, seg_i, tool_q, segw, th_t, th_r, wall_h, side, seg_load, act_p, act_pair, act_bond,
     cell_start, cell_list, cell_idx, dmin, prm, cnt, tmp_ij, row,
 ):
     """Run ``nsub`` substeps of ``dt`` seconds. Returns 0, or an error code (layout.ERR_*).
@@ -806,6 +843,7 @@ def advance_kernel(
     ldamp = prm[P_LDAMP]
     sleep_on = prm[P_SLEEP] != 0.0
     every = max(int(prm[P_SLEEP_EVERY]), 1)
+    side_on = side.shape[0] > 0
     if cnt[C_NPAIR] < 0:
         rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
                 tmp_ij, row, cnt)
@@ -830,6 +868,8 @@ def advance_kernel(
         tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, cell_list,
                     dt, cnt)
         wall_forces(P, wall_h, act_p, cnt[C_NACT_P], prm, dt)
+        if side_on:
+            side_forces(P, side, act_p, cnt[C_NACT_P], cnt)
         if not kick(P, act_p, cnt[C_NACT_P], dt, ldamp):
             cnt[C_ERR] = ERR_NONFINITE
             return ERR_NONFINITE

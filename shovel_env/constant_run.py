@@ -1,0 +1,107 @@
+"""One constant-speed DEM episode over the whole bin: tilled depth, pitch, loads, wall time.
+
+    python -m shovel_env.constant_run [--forward 0.45] [--shaft 140] [--seed 0] [--json]
+        [--env-kwargs key=value ...]
+
+Uniform soil (``soil_variation=0`` unless given), the knife from before the bin's start to
+the end. Reports the tilled depth of the finished soil columns (mean, SD, 10/50/90 %
+quantiles) away from the two ends of the bin (``EDGE_M`` at the start, where the first
+bite meets a free end face, and at the end wall), the info's pitch, the median and maximum
+of the per-step peak torque and bending moment, bonds and side ties broken, and the wall
+time per simulated second. The commands that produced the README's soil-regime table use
+``--env-kwargs soil_params=... side_restraint=...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from shovel_env._io import parse_kv, print_results
+
+#: Soil columns this close to either end of the bin are left out of the depth statistics (m).
+EDGE_M = 0.4
+
+
+def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
+        env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run the episode; returns the figures (depths in mm, loads in N m)."""
+    import gymnasium as gym
+
+    import shovel_env  # noqa: F401  (registers the env)
+    from shovel_env.coupling import COLUMN_WIDTH_M
+
+    kw = {"soil_variation": 0.0, **(env_kwargs or {}), "backend": "dem"}
+    env = gym.make("ShovelSoil-v0", **kw)
+    u = env.unwrapped
+    try:
+        env.reset(seed=seed)
+        action = u.setpoints_to_action(forward_mps, shaft_rpm)
+        t0 = time.perf_counter()
+        torque, bending = [], []
+        terminated = truncated = False
+        while not (terminated or truncated):
+            _, _, terminated, truncated, info = env.step(action)
+            torque.append(info["shaft_torque_peak_Nm"])
+            bending.append(info["bending_moment_peak_Nm"])
+        wall = time.perf_counter() - t0
+        till = u.sim.tillage
+        depth = till.depth_m[: till.n_done] * 1e3
+        x = (np.arange(till.n_done) + 0.5) * COLUMN_WIDTH_M
+        keep = (x > EDGE_M) & (x < u.sim.bin_length_m - EDGE_M)
+        d = depth[keep]
+        sim = u.sim.sim
+        side = u.sim.side
+        return {
+            "forward_mps": forward_mps,
+            "shaft_rpm": shaft_rpm,
+            "seed": seed,
+            "soil_params": u.sim.params.name,
+            "side_restraint": None if side is None else {
+                k: getattr(side, k) for k in side.__dataclass_fields__},
+            "bin_length_m": u.sim.bin_length_m,
+            "terminated": bool(terminated),
+            "columns": int(d.size),
+            "depth_mean_mm": float(d.mean()) if d.size else float("nan"),
+            "depth_sd_mm": float(d.std(ddof=1)) if d.size > 1 else float("nan"),
+            "depth_q10_q50_q90_mm": [float(np.percentile(d, q)) for q in (10, 50, 90)]
+            if d.size else [],
+            "pitch_mm": float(info["pitch_mm"]),
+            "torque_step_peak_median_Nm": float(np.median(torque)),
+            "torque_step_peak_max_Nm": float(np.max(torque)),
+            "bending_step_peak_median_Nm": float(np.median(bending)),
+            "bending_step_peak_max_Nm": float(np.max(bending)),
+            "bonds_broken": int(info["bonds_broken"]),
+            "side_ties_broken": int(sim.side_ties_broken),
+            "sim_time_s": float(info["sim_time_s"]),
+            "wall_s": wall,
+            "wall_s_per_sim_s": wall / float(info["sim_time_s"]),
+        }
+    finally:
+        env.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(prog="python -m shovel_env.constant_run",
+                                 description=__doc__.split("\n")[0])
+    ap.add_argument("--forward", type=float, default=0.45, help="forward speed, m/s")
+    ap.add_argument("--shaft", type=float, default=140.0, help="shaft speed, r/min")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--env-kwargs", nargs="*", default=None)
+    ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    args = ap.parse_args(argv)
+    try:
+        kw = parse_kv(args.env_kwargs)
+    except ValueError as exc:
+        ap.error(str(exc))
+    print_results(run(args.forward, args.shaft, args.seed, kw), args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

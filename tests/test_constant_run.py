@@ -1,0 +1,29 @@
+"""The constant-speed whole-bin command (shovel_env.constant_run) on a short bin."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from shovel_env import constant_run
+
+
+def test_constant_run_reports_a_tilled_short_bin(capsys):
+    constant_run.main(["--json", "--env-kwargs", "bin_length_m=1.0"])
+    res = json.loads(capsys.readouterr().out)
+    assert res["terminated"] and res["soil_params"] == "paper_table3"
+    assert res["side_restraint"]["floor_bond"] is True
+    assert res["columns"] == 20  # 1.0 m less 0.4 m at each end... of 10 mm columns: 0.2 m
+    # tilled: deeper than half the 100 mm working depth, never below the 200 mm floor
+    # plus one particle diameter
+    assert 50.0 < res["depth_mean_mm"] <= 216.0
+    # pitch: 0.45 m/s * 60 / 140 r/min = 192.9 mm, the drive's set speeds reached (1 %)
+    assert res["pitch_mm"] == pytest.approx(0.45 * 60 / 140 * 1e3, rel=0.01)
+    assert all(math.isfinite(res[k]) for k in ("torque_step_peak_max_Nm", "wall_s_per_sim_s"))
+
+
+def test_constant_run_refuses_a_malformed_env_kwarg():
+    with pytest.raises(SystemExit):
+        constant_run.main(["--env-kwargs", "bin_length_m"])
