@@ -38,8 +38,14 @@ from shovel_env.linkage import Linkage
 #: Bin walls that act on the soil. The start of the bin is a free face: the knife sweeps
 #: soil backwards at the bottom of each bite, and against a rigid wall behind the first
 #: bites it would compact and jam (the motor's torque limit was reached in a test run);
-#: in a field the first bites throw soil back onto open ground.
-SOIL_WALLS = ("floor", "right")
+#: in a field the first bites throw soil back onto open ground. With the side restraint
+#: (the default) the bed is held in place by it and its bonded floor layer, and the end of
+#: the bin is a free face too: a wall there caught the knife's last sweeps in the soil
+#: piled against it and stalled the drive at its torque limit for 0.6 s
+#: (``python -m shovel_env.constant_run`` with the wall). Without the side restraint the end
+#: wall stays, as the only thing that stops the bare plane bed sliding forward.
+SOIL_WALLS = ("floor",)
+SOIL_WALLS_BARE = ("floor", "right")
 #: The env's default soil: the paper's own EDEM micro-parameters (Table 3). The set
 #: calibrated on the 100-400 kPa direct shear ("sandy_clay_loam") is stiff and weak enough
 #: to be brittle at cutting stresses: with it the plane bed splits from the knife to the
@@ -323,7 +329,7 @@ class DemBackend(_Backend):
                 variation=variation,
                 rng=rng,
                 threads=self.soil_threads,
-                walls=SOIL_WALLS,
+                walls=SOIL_WALLS if self.side is not None else SOIL_WALLS_BARE,
                 side=self.side,
             )
         else:

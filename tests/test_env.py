@@ -431,5 +431,11 @@ def test_bin_start_is_a_free_face() -> None:
     env.reset(seed=0)
     prm = env.unwrapped.sim.sim.prm
     assert prm[layout.P_WALL_L] == 0.0 and prm[layout.P_WALL_F] == 1.0
+    # with the side restraint (default) the end of the bin is free too; without it the end
+    # wall holds the bare bed
+    assert prm[layout.P_WALL_R] == 0.0
+    bare = gym.make("ShovelSoil-v0", **SHORT_DEM, side_restraint=False)
+    bare.reset(seed=0)
+    assert bare.unwrapped.sim.sim.prm[layout.P_WALL_R] == 1.0
     env.reset(seed=1)  # reset keeps the same walls (it reuses the SoilSim)
     assert env.unwrapped.sim.sim.prm[layout.P_WALL_L] == 0.0
