@@ -283,6 +283,7 @@ class DemBackend(_Backend):
         bed_seed: int = 0,
         soil_threads: int | None = 1,
         side_restraint: bool | dict = True,
+        end_wall: bool | None = None,
     ) -> None:
         import soil  # the DEM is only needed by this backend
 
@@ -308,6 +309,10 @@ class DemBackend(_Backend):
         #: The soil beside the knife's strip (soil.SideRestraint), strip width = the
         #: knife's widest segment; ``side_restraint`` True takes its defaults, a dict
         #: overrides them; False/None runs the bare plane bed.
+        if not isinstance(side_restraint, (bool, dict)) and side_restraint is not None:
+            raise ValueError(
+                f"side_restraint = {side_restraint!r} must be True, False or a dict of "
+                "soil.SideRestraint arguments")
         if isinstance(side_restraint, dict):
             self.side = soil.SideRestraint(
                 **{"strip_width_m": float(np.max(knife_w)), **side_restraint})
@@ -315,6 +320,14 @@ class DemBackend(_Backend):
             self.side = soil.SideRestraint(strip_width_m=float(np.max(knife_w)))
         else:
             self.side = None
+        if end_wall is not None and not isinstance(end_wall, bool):
+            raise ValueError(f"end_wall = {end_wall!r} must be None, True or False")
+        #: Walls acting on the soil: ``end_wall`` None takes SOIL_WALLS with the side
+        #: restraint and SOIL_WALLS_BARE without; True/False forces the wall at the end.
+        if end_wall is None:
+            self.walls = SOIL_WALLS if self.side is not None else SOIL_WALLS_BARE
+        else:
+            self.walls = SOIL_WALLS_BARE if end_wall else SOIL_WALLS
         self.sim = None
         self._rng = None
 
@@ -329,7 +342,7 @@ class DemBackend(_Backend):
                 variation=variation,
                 rng=rng,
                 threads=self.soil_threads,
-                walls=SOIL_WALLS if self.side is not None else SOIL_WALLS_BARE,
+                walls=self.walls,
                 side=self.side,
             )
         else:

@@ -122,11 +122,16 @@ class ShovelSoilEnv(gym.Env):
     (``"pointed_straight"``; one of ``shovel_env.shapes.SHAPES``), ``working_depth_mm``
     (100), ``backend`` (``"dem"`` or ``"regression"``), ``forward_speed_range_mps``
     ((0.1, 0.45)), ``shaft_speed_range_rpm`` ((65, 165)), ``soil_params``
-    (``"sandy_clay_loam"``), ``soil_variation`` (0.15: the standard deviation of ln(scale)
-    of a smooth random field scaling bond strength and stiffness along the bin, drawn from
-    the reset seed; 0 is the paper's uniform bin), ``bin_length_m`` (3.5), ``bed_seed``
-    (0: which cached bed template), ``control_dt_s`` (0.1), ``multibody_dt_s`` (0.001),
-    ``render_mode`` (None, ``"rgb_array"`` or ``"human"``).
+    (``"paper_table3"``, the paper's EDEM set; ``"sandy_clay_loam"`` is the set calibrated on
+    the direct shear, too brittle for cutting: docs/soil.md), ``soil_variation`` (0.15: the
+    standard deviation of ln(scale) of a smooth random field scaling bond strength and
+    stiffness along the bin, drawn from the reset seed; 0 is the paper's uniform bin),
+    ``bin_length_m`` (3.5), ``bed_seed`` (0: which cached bed template),
+    ``side_restraint`` (True: the soil beside the knife's strip, :class:`soil.SideRestraint`
+    with its defaults; a dict overrides them; False: the bare plane bed), ``end_wall``
+    (None: a wall at the bin's end only without the side restraint; True/False forces it),
+    ``control_dt_s`` (0.1), ``multibody_dt_s`` (0.001), ``render_mode`` (None,
+    ``"rgb_array"`` or ``"human"``).
 
     **Version history**: v0, first release.
     """
@@ -147,6 +152,7 @@ class ShovelSoilEnv(gym.Env):
         bin_length_m: float = 3.5,
         bed_seed: int = 0,
         side_restraint: bool | dict = True,
+        end_wall: bool | None = None,
         control_dt_s: float = 0.1,
         multibody_dt_s: float = 1e-3,
         render_mode: str | None = None,
@@ -191,6 +197,7 @@ class ShovelSoilEnv(gym.Env):
                 soil_params=soil_params,
                 bed_seed=bed_seed,
                 side_restraint=side_restraint,
+                end_wall=end_wall,
             )
         else:
             self.sim = RegressionBackend(linkage_kwargs, self.steps, bin_length_m, drive)

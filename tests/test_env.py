@@ -439,3 +439,22 @@ def test_bin_start_is_a_free_face() -> None:
     assert bare.unwrapped.sim.sim.prm[layout.P_WALL_R] == 1.0
     env.reset(seed=1)  # reset keeps the same walls (it reuses the SoilSim)
     assert env.unwrapped.sim.sim.prm[layout.P_WALL_L] == 0.0
+
+
+@pytest.mark.parametrize(
+    "kw, name",
+    [(dict(side_restraint="yes"), "side_restraint"), (dict(end_wall=1), "end_wall"),
+     (dict(side_restraint={"strip_width_m": -1.0}), "strip_width_m")],
+)
+def test_bad_soil_options_are_refused(kw, name) -> None:
+    with pytest.raises(ValueError, match=name):
+        gym.make("ShovelSoil-v0", **SHORT_DEM, **kw)
+
+
+def test_end_wall_can_be_forced() -> None:
+    from soil import layout
+
+    env = gym.make("ShovelSoil-v0", **SHORT_DEM, end_wall=True)
+    env.reset(seed=0)
+    assert env.unwrapped.sim.sim.prm[layout.P_WALL_R] == 1.0
+    assert env.unwrapped.sim.side is not None
