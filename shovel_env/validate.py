@@ -520,26 +520,71 @@ def _design_of(run: tuple) -> dict[str, Any]:
     return dict(crank_length_mm=float(run[2]), shovel_length_mm=float(run[3]), shovel_shape=run[4])
 
 
-def validate(cfg: Settings, progress: Progress | None = None) -> tuple[dict[str, Any], dict]:
-    """Run every section; returns (report dict, traces for the plots)."""
+def episode_specs(cfg: Settings) -> list[tuple]:
+    """Every episode :func:`validate` runs, as :func:`run_episode` argument tuples (v, n,
+    design items, seed, bin length, whole bin), in the order the sections run them."""
+    seeds = range(cfg.seeds)
+    fd = tuple(sorted(FIELD_DESIGN.items()))
+    specs = [(p["forward_mps"], p["shaft_rpm"], fd, s, cfg.load_bin_m, False)
+             for p in PAPER_FIELD_POINTS.values() for s in seeds]
+    opt = PAPER_OPTIMUM
+    od = tuple(sorted((k, opt[k]) for k in ("crank_length_mm", "shovel_length_mm",
+                                             "shovel_shape")))
+    specs += [(opt["forward_mps"], opt["shaft_rpm"], od, s, cfg.tillage_bin_m, True)
+              for s in seeds]
+    for i in cfg.table6_runs:
+        r = TABLE6[i - 1]
+        dd = tuple(sorted(_design_of(r).items()))
+        specs += [(r[0], r[1], dd, s, cfg.load_bin_m, False) for s in seeds]
+    for j, row in enumerate(latin_hypercube(cfg.dense_runs, cfg.dense_seed)):
+        specs.append((row[0], row[1], tuple(sorted(_design_of(row).items())), cfg.seeds + j,
+                      cfg.load_bin_m, False))
+    return specs
+
+
+def _spec_task(args: tuple) -> tuple[tuple, Episode]:
+    """Worker: one validation episode from its spec (see :func:`episode_specs`)."""
+    spec, warmup, measure = args
+    v, n, design, seed, bin_m, whole = spec
+    return spec, run_episode(v, n, dict(design), seed, bin_m, warmup, measure, whole_bin=whole)
+
+
+def validate(cfg: Settings, progress: Progress | None = None,
+             jobs: int = 1) -> tuple[dict[str, Any], dict]:
+    """Run every section; returns (report dict, traces for the plots).
+
+    With ``jobs > 1`` the episodes (:func:`episode_specs`) run first in that many worker
+    processes (one numba thread each); every episode is seeded, so the report is the same
+    as a serial run's except for the wall times.
+    """
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ValueError(f"jobs = {jobs!r} must be an integer >= 1")
     t0 = time.perf_counter()
     seeds = list(range(cfg.seeds))
     prog = progress or Progress(0)
     traces: dict[str, Any] = {}
-    totals = dict(episodes=0, sim_s=0.0, wall_s=0.0)
+    totals = dict(episodes=0, sim_s=0.0, wall_s=0.0, outside_pool=0)
+    done: dict[tuple, Episode] = {}
+    if jobs > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        tasks = [(sp, cfg.warmup_turns, cfg.measure_turns) for sp in episode_specs(cfg)]
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("forkserver")) as ex:
+            for sp, ep in ex.map(_spec_task, tasks):
+                done[sp] = ep
+                prog.update(f"v {sp[0]:g} N {sp[1]:g} seed {sp[3]}")
 
     def run(v: float, n: float, design: dict, seed: int, label: str, **kw: Any) -> Episode:
-        ep = run_episode(
-            v,
-            n,
-            design,
-            seed,
-            kw.pop("bin_length_m", cfg.load_bin_m),
-            cfg.warmup_turns,
-            cfg.measure_turns,
-            **kw,
-        )
-        prog.update(label)
+        bin_m = kw.pop("bin_length_m", cfg.load_bin_m)
+        spec = (v, n, tuple(sorted(design.items())), seed, bin_m, bool(kw.get("whole_bin")))
+        if spec in done:
+            ep = done.pop(spec)
+        else:
+            ep = run_episode(v, n, design, seed, bin_m, cfg.warmup_turns, cfg.measure_turns,
+                             **kw)
+            prog.update(label)
+            totals["outside_pool"] += jobs > 1
         totals["episodes"] += 1
         totals["sim_s"] += ep.sim_time_s
         totals["wall_s"] += ep.wall_s
@@ -780,6 +825,8 @@ def validate(cfg: Settings, progress: Progress | None = None) -> tuple[dict[str,
             fitted_scalar=FITTED_SCALAR,
             wall_time_s=float(time.perf_counter() - t0),
             episodes=totals["episodes"],
+            jobs=jobs,
+            episodes_outside_pool=totals["outside_pool"],
             simulated_s=totals["sim_s"],
             wall_per_simulated_s=totals["wall_s"] / totals["sim_s"] if totals["sim_s"] else None,
         ),
@@ -1090,6 +1137,7 @@ def main(argv: list[str] | None = None) -> int:
         "--dense-runs", type=int, default=None, help="dense design runs (default 40, quick 4)"
     )
     ap.add_argument("--json-only", action="store_true", help="write report.json only")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     args = ap.parse_args(argv)
     try:
         cfg = settings(args.quick, args.seeds, args.dense_runs)
@@ -1098,7 +1146,9 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     prog = Progress(_total_episodes(cfg))
     try:
-        report, traces = validate(cfg, prog)
+        if args.jobs < 1:
+            ap.error(f"--jobs {args.jobs} must be at least 1")
+        report, traces = validate(cfg, prog, jobs=args.jobs)
     finally:
         prog.close()
     files = ["report.json"]

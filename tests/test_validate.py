@@ -32,7 +32,7 @@ def _walk(obj: Any, path: str = ""):
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
     out = tmp_path_factory.mktemp("validate")
-    assert validate.main(["--quick", "--out", str(out)]) == 0
+    assert validate.main(["--quick", "--jobs", "2", "--out", str(out)]) == 0
     return json.loads((out / "report.json").read_text()), out
 
 
@@ -48,6 +48,17 @@ def test_files_and_sections(quick: tuple[dict[str, Any], Path]) -> None:
         assert (out / fn).is_file() and (out / fn).stat().st_size > 0, fn
     assert any(fn.endswith(".png") for fn in report["meta"]["files"])
     assert not list(out.glob(".*")), "temporary files left behind"
+
+
+def test_parallel_run_covers_every_episode(quick: tuple[dict[str, Any], Path]) -> None:
+    """--jobs 2 ran every episode in the pool (none fell back to a serial run) and the
+    spec list is the sections' own count."""
+    report, _ = quick
+    cfg = validate.settings(True, None, None)
+    assert len(validate.episode_specs(cfg)) == validate._total_episodes(cfg)
+    assert report["meta"]["jobs"] == 2
+    assert report["meta"]["episodes"] == validate._total_episodes(cfg)
+    assert report["meta"]["episodes_outside_pool"] == 0
 
 
 def test_every_number_finite(quick: tuple[dict[str, Any], Path]) -> None:
