@@ -1,12 +1,14 @@
 """Grid sweep of constant policies: the best constant operating point of the env.
 
     python -m agents.sweep --out runs/sweep.csv [--backend dem] [--forward 0.1 0.45 8]
-        [--shaft 65 165 6] [--episodes 2] [--env-kwargs key=value ...]
+        [--shaft 65 165 6] [--episodes 2] [--env-kwargs key=value ...] [--seed S] [--jobs N]
 
 Resumable: points already in the CSV are skipped, and the CSV is rewritten whole after
 each new point (never half-written). Columns: forward_mps, shaft_rpm, episodes,
 return_mean, return_ci_lo, return_ci_hi, torque_peak_Nm, bending_peak_Nm, time_s,
-depth_mm.
+depth_mm. The seeds are ``SWEEP_SEED0`` and up by default: not the evaluation's held-out
+seeds, so the best constant is chosen on other soil than it is then compared on.
+``--jobs N`` evaluates the grid points in N worker processes.
 """
 
 from __future__ import annotations
@@ -19,9 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.evaluate import EVAL_SEED0, parse_kv, run_episode, summarise
+from agents.evaluate import run_episode, summarise
 from agents.policies import ConstantPolicy
-from shovel_env._io import write_text
+from shovel_env._io import parse_kv, write_text
+
+#: Default seeds of the sweep (distinct from training seeds and from EVAL_SEED0's).
+SWEEP_SEED0 = 500_000
 
 COLUMNS = (
     "forward_mps",
@@ -61,23 +66,30 @@ def sweep(
     shaft: np.ndarray,
     env_kwargs: dict,
     episodes: int,
-    seed0: int = EVAL_SEED0,
+    seed0: int = SWEEP_SEED0,
+    jobs: int = 1,
 ) -> list[dict]:
     """Evaluate every grid point not yet in ``out``; returns all rows."""
-    import gymnasium as gym
-
-    import shovel_env  # noqa: F401
-
     rows = read_rows(out)
     done = {(round(float(r["forward_mps"]), 6), round(float(r["shaft_rpm"]), 6)) for r in rows}
-    env = gym.make("ShovelSoil-v0", **env_kwargs)
+    todo = []
     for v in forward:
         for n in shaft:
             key = (round(float(v), 6), round(float(n), 6))
-            if key in done:
-                continue
-            pol = ConstantPolicy(v, n)
-            s = summarise([run_episode(env, pol, seed0 + k) for k in range(episodes)])
+            if key not in done:
+                todo.append((key, env_kwargs, episodes, seed0))
+    if jobs > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        ex = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("forkserver"))
+        results = ex.map(_point, todo)
+    else:
+        ex = None
+        results = map(_point, todo)
+    try:
+        for key, s in results:
+            v, n = key
             rows.append(
                 {
                     "forward_mps": key[0],
@@ -94,8 +106,25 @@ def sweep(
             )
             write_rows(out, rows)
             print(f"{v:.3f} m/s {n:.1f} r/min: return {s['return_mean']:.2f}", file=sys.stderr)
-    env.close()
+    finally:
+        if ex is not None:
+            ex.shutdown()
     return rows
+
+
+def _point(task: tuple) -> tuple[tuple[float, float], dict]:
+    """One grid point: the constant policy's summary over the seeds."""
+    import gymnasium as gym
+
+    import shovel_env  # noqa: F401
+
+    key, env_kwargs, episodes, seed0 = task
+    env = gym.make("ShovelSoil-v0", **env_kwargs)
+    try:
+        pol = ConstantPolicy(*key)
+        return key, summarise([run_episode(env, pol, seed0 + k) for k in range(episodes)])
+    finally:
+        env.close()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -111,12 +140,16 @@ def main(argv: list[str] | None = None) -> None:
     )
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--env-kwargs", nargs="*", default=None)
+    ap.add_argument("--seed", type=int, default=SWEEP_SEED0, help="first seed")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
     args = ap.parse_args(argv)
+    if args.jobs < 1:
+        raise SystemExit(f"--jobs {args.jobs} must be at least 1")
     kw = parse_kv(args.env_kwargs)
     kw["backend"] = args.backend
     fwd = np.linspace(args.forward[0], args.forward[1], int(args.forward[2]))
     sh = np.linspace(args.shaft[0], args.shaft[1], int(args.shaft[2]))
-    rows = sweep(args.out, fwd, sh, kw, args.episodes)
+    rows = sweep(args.out, fwd, sh, kw, args.episodes, args.seed, args.jobs)
     best = max(rows, key=lambda r: float(r["return_mean"]))
     print(
         f"best constant: {float(best['forward_mps']):.3f} m/s, "

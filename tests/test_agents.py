@@ -49,6 +49,22 @@ def test_sweep_is_resumable_and_whole(tmp_path: Path) -> None:
     assert [float(r["forward_mps"]) for r in read_rows(out)] == [0.3, 0.45, 0.2]
 
 
+def test_parallel_sweep_and_evaluation_equal_serial(tmp_path: Path) -> None:
+    """--jobs: the same rows (episodes are seeded) from worker processes."""
+    from agents.evaluate import default_policies, evaluate_parallel
+
+    kw = dict(backend="regression", soil_variation=0.15)
+    grid = (np.array([0.3, 0.45]), np.array([90.0, 140.0]))
+    serial = sweep(tmp_path / "a.csv", *grid, kw, episodes=2)
+    par = sweep(tmp_path / "b.csv", *grid, kw, episodes=2, jobs=2)
+    assert serial == par
+    names = [p.name for p in default_policies(None, None)][:2]
+    pols = default_policies(None, None)[:2]
+    one = evaluate(pols, kw, episodes=2, progress=False)
+    two = evaluate_parallel(None, None, names, kw, episodes=2, jobs=2)
+    assert one == two
+
+
 def test_baselines_and_evaluation_structure() -> None:
     pols = [ConstantPolicy(0.45, 140), LoadFeedbackPolicy(), RandomPolicy(0)]
     res = evaluate(pols, dict(backend="regression"), episodes=3, progress=False)
