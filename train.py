@@ -64,7 +64,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
 
-    from agents.evaluate import EVAL_SEED0, default_policies, evaluate, format_table, parse_kv
+    from agents.evaluate import (
+        EVAL_SEED0,
+        default_policies,
+        evaluate,
+        evaluate_parallel,
+        format_table,
+    )
+    from shovel_env._io import parse_kv
 
     hp = load_config(args.config)
     env_kwargs = dict(hp.pop("env_kwargs", {}) or {})
@@ -198,7 +205,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     results: dict[str, Any] = {}
     if args.eval_episodes > 0:
         pols = default_policies(str(out / "model.zip"), None)
-        results = evaluate(pols, env_kwargs, args.eval_episodes)
+        if use_subproc:
+            # DEM episodes are slow: one worker process per env, as in training
+            results = evaluate_parallel(str(out / "model.zip"), None, [p.name for p in pols],
+                                        env_kwargs, args.eval_episodes, EVAL_SEED0, n_envs)
+        else:
+            results = evaluate(pols, env_kwargs, args.eval_episodes)
         print(format_table(results))
         write_json(
             out / "eval.json",

@@ -34,6 +34,7 @@ from agents.policies import (
     paper_baselines,
 )
 from shovel_env._io import parse_kv, save_figure, write_json
+from shovel_env._pool import pool_map
 
 #: Held-out evaluation seeds start here (training uses seeds below 10 000).
 EVAL_SEED0 = 1_000_000
@@ -270,18 +271,11 @@ def evaluate_parallel(
     Every (policy, seed) episode is an independent task; the summaries equal those of a
     serial run (episodes are deterministic given the seed).
     """
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    if not (isinstance(jobs, int) and jobs >= 1):
-        raise ValueError(f"jobs={jobs!r} must be an integer >= 1")
     tasks = [(model, sweep_csv, n, env_kwargs, seed0 + k) for k in range(episodes) for n in names]
     eps: dict[str, dict[int, dict]] = {n: {} for n in names}
-    ctx = mp.get_context("forkserver")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as ex:
-        for name, seed, ep in ex.map(_episode_task, tasks):
-            eps[name][seed] = ep
-            print(f"  {name}: seed {seed} return {ep['return']:.2f}", file=sys.stderr)
+    for name, seed, ep in pool_map(_episode_task, tasks, jobs):
+        eps[name][seed] = ep
+        print(f"  {name}: seed {seed} return {ep['return']:.2f}", file=sys.stderr)
     return {n: summarise([eps[n][s] for s in sorted(eps[n])]) for n in names}
 
 

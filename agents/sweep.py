@@ -24,6 +24,7 @@ import numpy as np
 from agents.evaluate import run_episode, summarise
 from agents.policies import ConstantPolicy
 from shovel_env._io import parse_kv, write_text
+from shovel_env._pool import pool_map
 
 #: Default seeds of the sweep (distinct from training seeds and from EVAL_SEED0's).
 SWEEP_SEED0 = 500_000
@@ -78,37 +79,24 @@ def sweep(
             key = (round(float(v), 6), round(float(n), 6))
             if key not in done:
                 todo.append((key, env_kwargs, episodes, seed0))
-    if jobs > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        ex = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("forkserver"))
-        results = ex.map(_point, todo)
-    else:
-        ex = None
-        results = map(_point, todo)
-    try:
-        for key, s in results:
-            v, n = key
-            rows.append(
-                {
-                    "forward_mps": key[0],
-                    "shaft_rpm": key[1],
-                    "episodes": episodes,
-                    "return_mean": s["return_mean"],
-                    "return_ci_lo": s["return_ci95"][0],
-                    "return_ci_hi": s["return_ci95"][1],
-                    "torque_peak_Nm": s["torque_peak_Nm"],
-                    "bending_peak_Nm": s["bending_peak_Nm"],
-                    "time_s": s["time_s"],
-                    "depth_mm": s["depth_mm"],
-                }
-            )
-            write_rows(out, rows)
-            print(f"{v:.3f} m/s {n:.1f} r/min: return {s['return_mean']:.2f}", file=sys.stderr)
-    finally:
-        if ex is not None:
-            ex.shutdown()
+    for key, s in pool_map(_point, todo, jobs):
+        v, n = key
+        rows.append(
+            {
+                "forward_mps": key[0],
+                "shaft_rpm": key[1],
+                "episodes": episodes,
+                "return_mean": s["return_mean"],
+                "return_ci_lo": s["return_ci95"][0],
+                "return_ci_hi": s["return_ci95"][1],
+                "torque_peak_Nm": s["torque_peak_Nm"],
+                "bending_peak_Nm": s["bending_peak_Nm"],
+                "time_s": s["time_s"],
+                "depth_mm": s["depth_mm"],
+            }
+        )
+        write_rows(out, rows)
+        print(f"{v:.3f} m/s {n:.1f} r/min: return {s['return_mean']:.2f}", file=sys.stderr)
     return rows
 
 

@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 
 from shovel_env._io import save_figure, write_json, write_text
+from shovel_env._pool import pool_map
 from shovel_env.coupling import DEFAULT_SOIL_PARAMS
 from shovel_env.regression import PAPER_OPTIMUM, TABLE6
 from shovel_env.shapes import SHAPES
@@ -557,23 +558,19 @@ def validate(cfg: Settings, progress: Progress | None = None,
     processes (one numba thread each); every episode is seeded, so the report is the same
     as a serial run's except for the wall times.
     """
-    if not (isinstance(jobs, int) and jobs >= 1):
-        raise ValueError(f"jobs = {jobs!r} must be an integer >= 1")
     t0 = time.perf_counter()
     seeds = list(range(cfg.seeds))
     prog = progress or Progress(0)
     traces: dict[str, Any] = {}
     totals = dict(episodes=0, sim_s=0.0, wall_s=0.0, outside_pool=0)
     done: dict[tuple, Episode] = {}
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ValueError(f"jobs = {jobs!r} must be an integer >= 1")
     if jobs > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
         tasks = [(sp, cfg.warmup_turns, cfg.measure_turns) for sp in episode_specs(cfg)]
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("forkserver")) as ex:
-            for sp, ep in ex.map(_spec_task, tasks):
-                done[sp] = ep
-                prog.update(f"v {sp[0]:g} N {sp[1]:g} seed {sp[3]}")
+        for sp, ep in pool_map(_spec_task, tasks, jobs):
+            done[sp] = ep
+            prog.update(f"v {sp[0]:g} N {sp[1]:g} seed {sp[3]}")
 
     def run(v: float, n: float, design: dict, seed: int, label: str, **kw: Any) -> Episode:
         bin_m = kw.pop("bin_length_m", cfg.load_bin_m)

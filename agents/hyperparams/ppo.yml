@@ -17,4 +17,6 @@ ShovelSoil-v0:
   learning_rate: !!float 3e-4
   clip_range: 0.2
   ent_coef: 0.0
+  env_kwargs:
+    bin_length_m: 1.5
   policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
