@@ -1,0 +1,48 @@
+"""The committed DEM policy (agents/pretrained): loads and acts in the plain default env."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import shovel_env  # noqa: F401
+
+PRE = Path(__file__).resolve().parents[1] / "agents" / "pretrained"
+
+
+def test_pretrained_policy_acts_in_the_default_env_through_vecnormalize() -> None:
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from agents.policies import SB3Policy
+
+    venv = VecNormalize.load(str(PRE / "vecnormalize.pkl"),
+                             DummyVecEnv([lambda: gym.make("ShovelSoil-v0")]))
+    venv.training = False
+    venv.norm_reward = False
+    model = PPO.load(str(PRE / "model.zip"), device="cpu")
+    pol = SB3Policy(PRE / "model.zip", PRE / "vecnormalize.pkl")
+    venv.seed(0)
+    obs = venv.reset()
+    raw = venv.get_original_obs()
+    for _ in range(3):
+        act, _ = model.predict(obs, deterministic=True)
+        # the project's wrapper normalises the raw observation the same way
+        np.testing.assert_allclose(pol(raw[0], None), act[0], atol=1e-5)
+        obs, _, done, info = venv.step(act)
+        raw = venv.get_original_obs()
+        assert not done[0]
+    assert act.shape == (1, 2) and np.all(np.isfinite(act))
+    assert 0.0 < info[0]["forward_speed_mps"] and 0.0 < info[0]["shaft_speed_rpm"]
+
+
+def test_pretrained_provenance_is_recorded() -> None:
+    cfg = json.loads((PRE / "config.json").read_text())
+    assert cfg["env_kwargs"]["backend"] == "dem"
+    assert cfg["seed"] == 0 and cfg["timesteps"] > 0
+    assert "train.py" in cfg["command"]
