@@ -1,11 +1,13 @@
 """Validation against the paper: field loads, tillage quality and the uniform design.
 
     python -m shovel_env.validate --out DIR [--quick] [--seeds N] [--dense-runs N] [--json-only]
+        [--jobs N]
 
 writes ``DIR/report.json``, ``DIR/report.md`` and PNG plots (``--json-only``: the JSON
 alone), each file whole or not at all (:mod:`shovel_env._io`). Every run is the DEM env
 ``ShovelSoil-v0`` at constant set-points (``env.unwrapped.setpoints_to_action``), uniform
-soil (``soil_variation=0``), the calibrated default soil; the seed enters through
+soil (``soil_variation=0``), the env's default soil (the paper's Table 3 set with the
+side restraint, :data:`shovel_env.coupling.DEFAULT_SOIL_PARAMS`); the seed enters through
 ``reset(seed=...)`` and, because a uniform bin draws nothing from it, also as
 ``bed_seed`` (a different deposited bed per seed). Loads are the ``info`` fields users
 see (``shaft_torque_Nm``, ``shaft_torque_peak_Nm``, ``bending_moment_Nm``,
@@ -28,7 +30,7 @@ this module with its table or section):
    optimum.
 
 Nothing is fitted to the field data (:data:`FITTED_SCALAR`): every number is a
-prediction of the calibrated soil and the linkage.
+prediction of the soil model and the linkage.
 
 Measurement window: the knife's entry is the first control step that has broken bonds
 (``info["bonds_broken"] > 0``) and ends with the knife tip in the bin deeper than half
@@ -45,6 +47,7 @@ points, 8 Table 6 runs, tillage over the whole bin at 3 seeds each; 40 dense run
 seed each: about 73 episodes, ~500 s simulated): 10-30 min at the quick run's rate; up to
 ~1.5 h if the long bins run at the 3-10x-slower-than-real-time rate seen with much
 loosened soil. The report records ``meta.wall_time_s`` and ``meta.wall_per_simulated_s``.
+``--jobs N`` runs the episodes in N worker processes first (same report).
 """
 
 from __future__ import annotations
