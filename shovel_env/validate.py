@@ -337,6 +337,24 @@ def _summarise(
 
 
 # ----------------------------------------------------------------------------- statistics
+def linkage_torque_no_soil(forward_mps: float, shaft_rpm: float, design: dict[str, Any],
+                           turns: int = 3) -> dict[str, float]:
+    """The linkage's own shaft torque (inertia and weight, no soil) at steady speeds:
+    peak and mean |T| (N m) over ``turns`` crank turns after one turn of settling."""
+    from shovel_env.linkage import Linkage
+
+    link = Linkage(**design)
+    link.set_speeds(forward_mps, shaft_rpm)
+    dt = 1e-3
+    n_turn = int(round(60.0 / shaft_rpm / dt))
+    tq = []
+    for k in range((turns + 1) * n_turn):
+        link.step(dt)
+        if k >= n_turn:
+            tq.append(abs(link.shaft_torque_Nm))
+    return dict(peak_Nm=float(np.max(tq)), mean_abs_Nm=float(np.mean(tq)))
+
+
 def mean_sd(values: list[float]) -> dict[str, Any]:
     """Mean, sample SD (None for one value) and count of the finite ``values``."""
     v = np.array([x for x in values if x is not None and math.isfinite(x)], dtype=float)
@@ -614,6 +632,8 @@ def validate(cfg: Settings, progress: Progress | None = None,
             turns_measured=[e.turns_measured for e in eps],
             turns_requested=cfg.measure_turns,
             stalled_fraction=mean_sd([e.stalled_fraction for e in eps]),
+            torque_no_soil=linkage_torque_no_soil(p["forward_mps"], p["shaft_rpm"],
+                                                  FIELD_DESIGN),
             entry_time_s=[e.entry_time_s for e in eps],
             window_s=[list(e.window_s) for e in eps],
             wall_s=[e.wall_s for e in eps],
@@ -916,15 +936,16 @@ def markdown(report: dict[str, Any]) -> str:
     lines.append(
         "| point | T mean abs | T window max | T max incl. first bite | M mean abs |"
         " M window max | M max incl. first bite | turns measured | time at drive limit |"
+        " T peak, no soil |"
     )
-    lines.append("|---|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
     for name, p in report["field_points"].items():
         lines.append(
             f"| {name} | {_f(p['torque_mean_abs']['mean'])} | {_f(p['torque_window_peak']['mean'])}"
             f" | {_f(p['torque_peak_incl_first_bite']['mean'])} |"
             f" {_f(p['bending_mean_abs']['mean'])} | {_f(p['bending_window_peak']['mean'])} |"
             f" {_f(p['bending_peak_incl_first_bite']['mean'])} | {p['turns_measured']} |"
-            f" {_share(p['stalled_fraction']['mean'])} |"
+            f" {_share(p['stalled_fraction']['mean'])} | {_f(p['torque_no_soil']['peak_Nm'])} |"
         )
     lines += ["", "Trend (load at 0.3 m/s, 140 r/min over load at 0.2 m/s, 90 r/min):", ""]
     for q, t in report["trend"].items():
@@ -1007,34 +1028,51 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             e = p[q]["rel_error_vs_field"]
             if e is None:
                 out.append(f"- {name} {q}: no measured turn (the episode ended first).")
-            elif abs(e) > 0.15:
-                out.append(
-                    f"- {name} {q}: ours {p[q]['ours']:.0f} N m is {100 * e:+.0f} % from the "
-                    f"field's {p[q]['field']:.1f} N m. The 2-D bonded-particle soil with the "
-                    "calibrated bond strength resists the knife far more than the paper's "
-                    "EDEM soil did; the first bite into the virgin face stalls the crank at "
-                    "the drive's torque limit (max incl. first bite "
-                    f"{p[q + '_peak_incl_first_bite']['mean'] or 0:.0f} N m), and the crank is "
-                    f"at the limit for {_share(p['stalled_fraction']['mean'])} of the measured "
-                    "turns' time, so these turns are not the steady bites the field measured."
+                continue
+            if abs(e) <= 0.15:
+                continue
+            line = (f"- {name} {q}: ours {p[q]['ours']:.0f} N m is {100 * e:+.0f} % from the "
+                    f"field's {p[q]['field']:.1f} N m.")
+            if q == "torque":
+                ns = p["torque_no_soil"]
+                line += (
+                    f" With no soil the linkage's own inertia and weight already give a "
+                    f"{ns['peak_Nm']:.0f} N m peak at this speed "
+                    f"({100 * ns['peak_Nm'] / p[q]['field']:.0f} % of the field value; mean "
+                    f"|T| {ns['mean_abs_Nm']:.0f} N m), so either the prototype's links are "
+                    "lighter than our steel bars or the paper's figure is not the peak of the "
+                    "whole shaft torque; the rest is the bite, in a plane soil whose knife "
+                    "entry is an impact on a stiff bonded bed."
                 )
+            else:
+                line += (" Bending is read at the gauge on the bar, so it is the knife's soil "
+                         "load with little inertia in it: the plane soil's bite is too strong "
+                         "here.")
+            stall = p["stalled_fraction"]["mean"]
+            if stall:
+                line += (f" The crank spent {_share(stall)} of the measured turns at the "
+                         "drive's torque limit.")
+            out.append(line)
+    pitches = {k: v["forward_mps"] * 60e3 / v["shaft_rpm"]
+               for k, v in report["field_points"].items()}
+    (ka, pa), (kb, pb) = list(pitches.items())[:2]
     for q, t in report["trend"].items():
         if not t["reproduced"]:
             out.append(
-                f"- trend {q}: our load does not fall from 0.2/90 to 0.3/140 (ratio "
+                f"- trend {q}: our load does not fall from {ka} to {kb} (ratio "
                 f"{_f(t['ours_low_over_high_speed'], 2)}, paper sim {t['paper_sim']:.2f}). The "
-                "bite pitch barely changes (133 vs 129 mm, V*60/N) while the knife moves "
-                "faster; our bonded soil has no rate weakening, and the crank-stall transients "
-                "depend on the drive limit rather than on speed. Not established: whether more "
-                "seeds or turns would change the sign."
+                f"bite pitch barely changes ({pa:.0f} vs {pb:.0f} mm, V*60/N) while the knife "
+                "moves faster, and our bonded soil has no rate weakening: faster bites cost "
+                "more. Not established: whether more seeds or turns would change the sign."
             )
     d = report["tillage"]["depth"]
     if d["ours"] is not None and abs(d["ours"] - d["field"]) > 10:
         out.append(
             f"- depth: ours {d['ours']:.0f} mm vs 102.66 mm. The env's depth is the deepest "
-            "loosened particle, and bonds break well below the knife's 100 mm path (the "
-            "bonded bed fails in tension beneath the cut; the bin is 200 mm deep), so it "
-            "over-reads the cut depth that a steel ruler in the furrow measures."
+            "loosened particle per 10 mm column: a knife tip at 100 mm that moves the 16 mm "
+            "particle it touches already marks about 116 mm, and each bite loosens one or two "
+            "more layers below the tip before the clod breaks out, unevenly (hence the SD); a "
+            "steel ruler in a real furrow sees none of that."
         )
     out.append(
         "- Table 6 and the regressions: the paper's Eq. 13 / 14 give negative peak loads at "
