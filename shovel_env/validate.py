@@ -137,6 +137,12 @@ EQ14_PAPER = (-256.7248, -61.5872, -104.4889, -10.22914, -0.0907731, -0.388606, 
 #: with the tip inside the bin deeper than this fraction of the working depth (a graze of
 #: the surface at the bin's start breaks a few bonds earlier and is not a bite).
 ENTRY_DEPTH_FRACTION = 0.5
+#: Secondary load statistic: per-turn peaks of the 1 ms |load| traces after a moving mean
+#: of this length (s). The plane DEM's bites are trains of particle impacts of a few ms
+#: (Figures: torque_*.png); a strain-gauge chain and the paper's "filtering out some
+#: errors and sudden anomalies" would not pass them. Not fitted: reported beside the raw
+#: peak, which stays the headline statistic.
+SMOOTHING_S = 0.02
 #: A 1 ms torque sample counts as stalled at this fraction of the drive's torque limit.
 STALL_FRACTION = 0.99
 
@@ -184,10 +190,12 @@ class Episode:
     torque_mean: float = math.nan
     torque_window_peak: float = math.nan
     torque_bite_peak: float = math.nan
+    torque_bite_peak_smoothed: float = math.nan
     torque_peak_incl_first_bite: float = math.nan
     bending_mean: float = math.nan
     bending_window_peak: float = math.nan
     bending_bite_peak: float = math.nan
+    bending_bite_peak_smoothed: float = math.nan
     bending_peak_incl_first_bite: float = math.nan
     depth_columns_mm: list[float] = field(default_factory=list)
     depth_info_mm: list[float] = field(default_factory=list)
@@ -304,6 +312,13 @@ def _summarise(
     n_full = int(math.floor((ang[-1] - a0) / (2 * math.pi)))
     t_pk = [float(tq[turn == k].max()) for k in range(warmup_turns, n_full) if np.any(turn == k)]
     b_pk = [float(bm[turn == k].max()) for k in range(warmup_turns, n_full) if np.any(turn == k)]
+    # the same per-turn peaks of the |load| traces smoothed by a SMOOTHING_S moving mean
+    w = max(int(round(SMOOTHING_S / dt)), 1)
+    tq_s = np.convolve(tq, np.ones(w) / w, mode="same")
+    bm_s = np.convolve(bm, np.ones(w) / w, mode="same")
+    ks = [k for k in range(warmup_turns, n_full) if np.any(turn == k)]
+    t_pk_s = [float(tq_s[turn == k].max()) for k in ks]
+    b_pk_s = [float(bm_s[turn == k].max()) for k in ks]
     ep.turns_measured = len(t_pk)
     # Info-based window: the control steps whose end lies in the measured turns.
     a_end = ang[1:] - a0
@@ -315,6 +330,8 @@ def _summarise(
         ep.torque_window_peak = float(max(i["shaft_torque_peak_Nm"] for i in w))
         ep.bending_window_peak = float(max(i["bending_moment_peak_Nm"] for i in w))
         ep.torque_bite_peak = float(np.mean(t_pk))
+        ep.torque_bite_peak_smoothed = float(np.mean(t_pk_s))
+        ep.bending_bite_peak_smoothed = float(np.mean(b_pk_s))
         # Share of the measured turns' 1 ms samples with the shaft drive at its torque limit.
         limit = float(sim.link.max_shaft_torque_Nm)
         in_turns = (turn >= warmup_turns) & (turn < n_full)
@@ -632,6 +649,8 @@ def validate(cfg: Settings, progress: Progress | None = None,
             turns_measured=[e.turns_measured for e in eps],
             turns_requested=cfg.measure_turns,
             stalled_fraction=mean_sd([e.stalled_fraction for e in eps]),
+            torque_bite_peak_smoothed=mean_sd([e.torque_bite_peak_smoothed for e in eps]),
+            bending_bite_peak_smoothed=mean_sd([e.bending_bite_peak_smoothed for e in eps]),
             torque_no_soil=linkage_torque_no_soil(p["forward_mps"], p["shaft_rpm"],
                                                   FIELD_DESIGN),
             entry_time_s=[e.entry_time_s for e in eps],
@@ -936,9 +955,9 @@ def markdown(report: dict[str, Any]) -> str:
     lines.append(
         "| point | T mean abs | T window max | T max incl. first bite | M mean abs |"
         " M window max | M max incl. first bite | turns measured | time at drive limit |"
-        " T peak, no soil |"
+        " T peak, no soil | T bite peak, 20 ms mean | M bite peak, 20 ms mean |"
     )
-    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, p in report["field_points"].items():
         lines.append(
             f"| {name} | {_f(p['torque_mean_abs']['mean'])} | {_f(p['torque_window_peak']['mean'])}"
@@ -946,6 +965,8 @@ def markdown(report: dict[str, Any]) -> str:
             f" {_f(p['bending_mean_abs']['mean'])} | {_f(p['bending_window_peak']['mean'])} |"
             f" {_f(p['bending_peak_incl_first_bite']['mean'])} | {p['turns_measured']} |"
             f" {_share(p['stalled_fraction']['mean'])} | {_f(p['torque_no_soil']['peak_Nm'])} |"
+            f" {_f(p['torque_bite_peak_smoothed']['mean'])} |"
+            f" {_f(p['bending_bite_peak_smoothed']['mean'])} |"
         )
     lines += ["", "Trend (load at 0.3 m/s, 140 r/min over load at 0.2 m/s, 90 r/min):", ""]
     for q, t in report["trend"].items():

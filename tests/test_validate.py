@@ -146,3 +146,13 @@ def test_bad_arguments(
         validate.main([*argv, "--out", str(tmp_path)])
     assert exc.value.code == 2
     assert word in capsys.readouterr().err
+
+
+def test_smoothed_peaks_are_below_the_raw_ones(quick: tuple[dict[str, Any], Path]) -> None:
+    """A moving mean cannot exceed the maximum of what it averages."""
+    report, _ = quick
+    for name, p in report["field_points"].items():
+        for q in ("torque", "bending"):
+            sm = p[f"{q}_bite_peak_smoothed"]["mean"]
+            assert 0.0 < sm <= p[q]["ours"] * (1 + 1e-12), (name, q)
+        assert p["torque_no_soil"]["peak_Nm"] > p["torque_no_soil"]["mean_abs_Nm"] > 0.0
