@@ -109,9 +109,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     if env_kwargs["backend"] == "dem" and args.timesteps is None:
         print(
-            "The default DEM run (2048 steps, then every baseline on 2 seeds) took about 27 "
-            "minutes on a 2-core machine: 12 of training, 14 of evaluation (README). "
-            "A useful DEM policy needs far more steps.",
+            "The default DEM run (2048 steps on 1.5 m bins, then every baseline on 2 seeds "
+            "there) took 5 min 39 s on a 2-core machine: 250 s of training, the rest "
+            "evaluation (README). The committed policy (agents/pretrained) took 12 288 steps.",
             flush=True,
         )
 

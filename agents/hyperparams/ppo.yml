@@ -1,9 +1,10 @@
 # PPO hyperparameters for ShovelSoil-v0 (DEM backend), in rl-baselines3-zoo's format:
 #   python -m rl_zoo3.train --algo ppo --env ShovelSoil-v0 --gym-packages shovel_env \
 #       --conf-file agents/hyperparams/ppo.yml
-# train.py reads the same file. The default budget is small: 2048 steps took 736 s of
-# training on a 2-core machine (2.8 env steps/s with two workers). A useful DEM policy
-# needs far more steps.
+# train.py reads the same file. The default budget is small: 2048 steps on 1.5 m bins took
+# 250 s of training on a 2-core machine (8.2 env steps/s with two workers), the whole
+# `python train.py` 5 min 39 s. The committed policy (agents/pretrained) is this file with
+# --timesteps 12288 (1271 s).
 ShovelSoil-v0:
   n_envs: 2
   n_timesteps: !!float 2048
