@@ -14,9 +14,9 @@ from ._jit import set_threads
 from .grid import grid_params
 from .params import SoilParams
 from .step import advance_kernel, rebuild, refresh_active
+from .tools import Loads, Tool, pack_tools
 
 __all__ = ["SideRestraint", "SoilSim", "variation_field"]
-from .tools import Loads, Tool, pack_tools
 
 #: Sleeping thresholds (documented in soil.step and docs/soil.md).
 SLEEP_SPEED_M_S = 0.01
