@@ -6,7 +6,8 @@
 
 Flags: ``--backend``, ``--timesteps``, ``--n-envs``, ``--seed``, ``--out``,
 ``--env-kwargs key=value ...``, ``--config FILE`` (rl-baselines3-zoo YAML, keyed by env id),
-``--eval-episodes`` (baseline comparison at the end; 0 skips it). Saves, together in
+``--eval-episodes`` (baseline comparison at the end; 0 skips it), ``--init-model ZIP``
+(continue training a saved model with its ``vecnormalize.pkl``). Saves, together in
 ``--out``: ``model.zip``, ``vecnormalize.pkl``, ``config.json`` (the resolved
 configuration), ``eval.json`` (the comparison), checkpoints, the best model of the
 ``EvalCallback`` (held-out seeds) and TensorBoard logs (``tb/``).
@@ -62,6 +63,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--eval-episodes", type=int, default=2)
     ap.add_argument("--eval-freq", type=int, default=None, help="env steps between evals")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--init-model", type=Path, default=None,
+                    help="continue from this PPO zip (and the vecnormalize.pkl beside it)")
     args = ap.parse_args(argv)
 
     from agents.evaluate import (
@@ -139,7 +142,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f"shovel_env:{ENV_ID}", n_envs=1, seed=EVAL_SEED0, env_kwargs=env_kwargs
     )
     if normalize:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=hp.get("gamma", 0.99))
+        init_vn = args.init_model.with_name("vecnormalize.pkl") if args.init_model else None
+        if init_vn is not None and init_vn.exists():
+            venv = VecNormalize.load(str(init_vn), venv)  # keeps training its statistics
+        else:
+            venv = VecNormalize(venv, norm_obs=True, norm_reward=True,
+                                gamma=hp.get("gamma", 0.99))
         eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -171,16 +179,24 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         import tqdm  # noqa: F401
     except ImportError:
         progress = False
-    model = PPO(
-        policy,
-        venv,
-        seed=args.seed,
-        policy_kwargs=pkw,
-        tensorboard_log=str(out / "tb"),
-        device="cpu",
-        verbose=0,
-        **hp,
-    )
+    if args.init_model is not None:
+        if not args.init_model.exists():
+            raise SystemExit(f"--init-model {args.init_model}: no such file")
+        # the saved model's hyperparameters and policy; the new env, seed and logs
+        model = PPO.load(str(args.init_model), env=venv, device="cpu", seed=args.seed,
+                         tensorboard_log=str(out / "tb"))
+        resolved["init_model"] = str(args.init_model)
+    else:
+        model = PPO(
+            policy,
+            venv,
+            seed=args.seed,
+            policy_kwargs=pkw,
+            tensorboard_log=str(out / "tb"),
+            device="cpu",
+            verbose=0,
+            **hp,
+        )
     t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress)
     train_s = time.perf_counter() - t0

@@ -182,3 +182,32 @@ def test_ppo_rediscovers_the_paper_optimum(tmp_path: Path) -> None:
     v, n = np.array(sets).mean(axis=0)
     assert abs(v - 0.45) <= 0.02 * (0.45 - 0.1)
     assert abs(n - 140.0) <= 0.02 * (140.0 - 65.0)
+
+
+def test_train_continues_from_a_saved_model(tmp_path: Path) -> None:
+    """--init-model: the saved weights and observation statistics are the starting point."""
+    import pickle
+
+    import torch
+    from stable_baselines3 import PPO
+
+    import train
+
+    base = ["--backend", "regression", "--n-envs", "1", "--eval-episodes", "0", "--no-progress"]
+    train.main([*base, "--timesteps", "128", "--out", str(tmp_path / "a")])
+    train.main([*base, "--timesteps", "64", "--out", str(tmp_path / "b"),
+                "--init-model", str(tmp_path / "a" / "model.zip")])
+    cfg = json.loads((tmp_path / "b" / "config.json").read_text())
+    assert cfg["init_model"].endswith("model.zip")
+    with open(tmp_path / "a" / "vecnormalize.pkl", "rb") as fh:
+        n_a = pickle.load(fh).obs_rms.count
+    with open(tmp_path / "b" / "vecnormalize.pkl", "rb") as fh:
+        n_b = pickle.load(fh).obs_rms.count
+    assert n_b > n_a  # the statistics went on from the first run's
+    pa = PPO.load(str(tmp_path / "a" / "model.zip"), device="cpu").policy.state_dict()
+    pb = PPO.load(str(tmp_path / "b" / "model.zip"), device="cpu").policy.state_dict()
+    assert pa.keys() == pb.keys()
+    assert any(not torch.equal(pa[k], pb[k]) for k in pa)  # it trained on
+    with pytest.raises(SystemExit, match="init-model"):
+        train.main([*base, "--timesteps", "64", "--out", str(tmp_path / "c"),
+                    "--init-model", str(tmp_path / "missing.zip")])
