@@ -40,13 +40,11 @@ drive's torque limit) are excluded, as the paper's field test used "a stable wor
 ``measure_turns`` turns are measured. If the episode ends first, the report says so
 (``turns_measured`` below ``turns_requested``).
 
-Run time. Measured: ``--quick`` (9 episodes, 39 s simulated) took 27-35 s of wall time on a
-shared 2-core machine (0.7-0.8 s of wall time per simulated second). ESTIMATE for the full run
-(3 seeds; 1 + 4 turns per load episode, about 6.5 s simulated each; 3.5 m bins; 2 field
-points, 8 Table 6 runs, tillage over the whole bin at 3 seeds each; 40 dense runs at one
-seed each: about 73 episodes, ~500 s simulated): 10-30 min at the quick run's rate; up to
-~1.5 h if the long bins run at the 3-10x-slower-than-real-time rate seen with much
-loosened soil. The report records ``meta.wall_time_s`` and ``meta.wall_per_simulated_s``.
+Run time. Measured on the project's 2-core machine with the default soil: the full run
+(3 seeds; 1 + 4 turns per load episode; 3.5 m bins; 2 field points, 8 Table 6 runs and the
+whole-bin tillage check at 3 seeds each; 40 dense runs at one seed each: 73 episodes) took
+309 s of wall time with ``--jobs 2``; ``--quick`` takes 10-15 s. The report records
+``meta.wall_time_s`` and ``meta.wall_per_simulated_s``.
 ``--jobs N`` runs the episodes in N worker processes first (same report).
 """
 
@@ -310,13 +308,13 @@ def _summarise(
     a0 = ang[entry_k]  # crank angle at the start of the entry step
     turn = np.floor((ang_t - a0) / (2 * math.pi)).astype(int)
     n_full = int(math.floor((ang[-1] - a0) / (2 * math.pi)))
-    t_pk = [float(tq[turn == k].max()) for k in range(warmup_turns, n_full) if np.any(turn == k)]
-    b_pk = [float(bm[turn == k].max()) for k in range(warmup_turns, n_full) if np.any(turn == k)]
+    ks = [k for k in range(warmup_turns, n_full) if np.any(turn == k)]
+    t_pk = [float(tq[turn == k].max()) for k in ks]
+    b_pk = [float(bm[turn == k].max()) for k in ks]
     # the same per-turn peaks of the |load| traces smoothed by a SMOOTHING_S moving mean
     w = max(int(round(SMOOTHING_S / dt)), 1)
     tq_s = np.convolve(tq, np.ones(w) / w, mode="same")
     bm_s = np.convolve(bm, np.ones(w) / w, mode="same")
-    ks = [k for k in range(warmup_turns, n_full) if np.any(turn == k)]
     t_pk_s = [float(tq_s[turn == k].max()) for k in ks]
     b_pk_s = [float(bm_s[turn == k].max()) for k in ks]
     ep.turns_measured = len(t_pk)
