@@ -313,13 +313,11 @@ class DemBackend(_Backend):
             raise ValueError(
                 f"side_restraint = {side_restraint!r} must be True, False or a dict of "
                 "soil.SideRestraint arguments")
-        if isinstance(side_restraint, dict):
-            self.side = soil.SideRestraint(
-                **{"strip_width_m": float(np.max(knife_w)), **side_restraint})
-        elif side_restraint:
-            self.side = soil.SideRestraint(strip_width_m=float(np.max(knife_w)))
-        else:
-            self.side = None
+        opts = side_restraint if isinstance(side_restraint, dict) else {}
+        self.side = (
+            soil.SideRestraint(**{"strip_width_m": float(np.max(knife_w)), **opts})
+            if isinstance(side_restraint, dict) or side_restraint else None
+        )
         if end_wall is not None and not isinstance(end_wall, bool):
             raise ValueError(f"end_wall = {end_wall!r} must be None, True or False")
         #: Walls acting on the soil: ``end_wall`` None takes SOIL_WALLS with the side

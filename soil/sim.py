@@ -250,7 +250,7 @@ class SoilSim:
             self._bond_mstar = self._bond_istar = np.zeros(0)
         self.bond_ij = bij
         self.bond_p = bp
-        self._apply_scale(scale, self._particle_scale)
+        self._apply_scale(scale)
         self.bond_f = np.zeros((nb, L.NBF))
         self.bond_f[:, L.BF_S] = bed.bond_shear_N if nb else 0.0
         self.bond_st = np.zeros(nb, dtype=np.int64)
@@ -384,9 +384,9 @@ class SoilSim:
         self._side_k0 = k
         self._side_m = mass_kg
 
-    def _apply_scale(self, scale: np.ndarray, particle_scale: np.ndarray) -> None:
+    def _apply_scale(self, scale: np.ndarray) -> None:
         """Bond stiffness, damping and strength scaled by ``scale`` (and the side ties by
-        ``particle_scale``); time step checked."""
+        the same field at the particles, ``self._particle_scale``); time step checked."""
         p = self.params
         s_max = float(scale.max()) if scale.size else 1.0
         dt_max = p.stable_dt_s(max(s_max, 1.0))
@@ -411,7 +411,7 @@ class SoilSim:
             bp[:, L.B_CB] = 2.0 * z * np.sqrt(bp[:, L.B_KB] * self._bond_istar)
             bp[:, L.B_SIG] = p.bond_sigma_Pa * scale
             bp[:, L.B_TAU] = p.bond_tau_Pa * scale
-        self._apply_side(particle_scale)
+        self._apply_side(self._particle_scale)
 
     def _apply_side(self, particle_scale: np.ndarray) -> None:
         """Side-tie stiffness and dashpot scaled by ``particle_scale``."""
@@ -554,7 +554,7 @@ class SoilSim:
         """
         if variation is not None:
             scale = self._variation_scale(variation, rng)
-            self._apply_scale(scale, self._particle_scale)
+            self._apply_scale(scale)
         self.restore_state(self._initial)
         # the ties' state is in the copy, their (field-scaled) stiffness is not
         self._apply_side(self._particle_scale)
