@@ -218,7 +218,7 @@ def deposit(
     _settle(sim, RESETTLE_S, 0.0, verbose, "resettle")
     pos = sim.positions_m
     bonds = bond_pairs(params, pos, radii)
-    npair = int(sim.cnt[L.C_NPAIR])
+    pair_ij, pair_h = sim.pairs()
     theta = sim.P[:, L.TH].copy()
     bed = Bed(
         params=params, length_m=float(length_m), depth_m=float(depth_m), seed=int(seed),
@@ -226,8 +226,8 @@ def deposit(
         omega_rad_s=np.zeros(len(pos)), theta_rad=theta, bond_ij=bonds,
         bond_d0_m=np.hypot(*(pos[bonds[:, 1]] - pos[bonds[:, 0]]).T) if bonds.size else np.zeros(0),
         bond_dtheta0_rad=theta[bonds[:, 1]] - theta[bonds[:, 0]] if bonds.size else np.zeros(0),
-        bond_shear_N=np.zeros(len(bonds)), pair_ij=sim.pair_ij[:npair].copy(),
-        pair_h=sim.pair_h[:npair, : L.PH_R + 1].copy(), wall_h=sim.wall_h.copy(),
+        bond_shear_N=np.zeros(len(bonds)), pair_ij=pair_ij,
+        pair_h=pair_h[:, : L.PH_R + 1].copy(), wall_h=sim.wall_h.copy(),
     )
     bed.build_time_s = time.perf_counter() - t0
     _log(verbose, f"[soil.bed] {len(pos)} particles, {len(bonds)} bonds, "

@@ -133,11 +133,11 @@ def profile_split(bed, duration_s: float) -> dict:
 
     def reb():
         rebuild(P, Q, n, prm, sim.cell_start, sim.cell_list, sim.cell_idx, sim.pair_ij,
-                sim.pair_h, sim.new_ij, sim.new_h, sim.tmp_ij, sim.row, cnt)
+                sim.pair_h, sim.nbr, cnt)
 
     def refresh():
-        refresh_active(n, Q, sim.pair_ij, sim.bond_ij, sim.bond_st, sim.act_p, sim.act_pair,
-                       sim.act_bond, cnt)
+        refresh_active(n, Q, sim.pair_ij, sim.nbr, sim.mark, sim.bond_ij, sim.bond_st,
+                       sim.act_p, sim.act_pair, sim.act_bond, cnt)
 
     nstep = int(round(duration_s / STEP_S))
     for k in range(nstep):

@@ -6,6 +6,10 @@ pair within one cell of each other (clamping is monotone), so nothing is missed.
 ``(i, j), i < j`` closer than ``r_i + r_j + skin`` are listed in lexicographic order,
 which lets the contact histories of the previous list be carried over by a merge. The
 list is rebuilt when any particle has moved more than ``skin / 2`` since the last build.
+
+The simulation keeps its pairs in the per-particle table of :mod:`soil.pairs`, updated
+from the moved particles only; :func:`build_pairs` (the full search into a compact list)
+is the reference it is tested against and the search behind :func:`neighbour_pairs`.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit_serial
-from .layout import AWAKE, MOVED, P_GCS, P_GNX, P_GNY, P_GX0, P_GY0, P_SKIN, XR, YR, R, X, Y
+from .layout import AWAKE, P_GCS, P_GNX, P_GNY, P_GX0, P_GY0, P_SKIN, XR, YR, R, X, Y
 
 MAX_CANDIDATES = 256
 
@@ -125,108 +129,6 @@ def build_pairs(P, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h, n_old
                     new_h[k, q] = 0.0
             k += 1
     return k
-
-
-@njit_serial
-def build_pairs_moved(P, Q, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h, n_old,
-                      new_ij, new_h, tmp_ij, row):
-    """The same pair list as :func:`build_pairs`, searching from the moved particles only.
-
-    ``Q[:, MOVED]`` flags the particles whose position may differ from the one they had at
-    the previous build (the awake ones); the positions of all others are bit-identical to
-    then, so a pair of two unmoved particles is listed now exactly when it was listed then:
-    such pairs are copied from the old list. Every pair with a moved member is found by the
-    9-cell search around the moved member (the distance test is symmetric in i and j, so
-    the result does not depend on the side it is found from). The pairs are then sorted
-    lexicographically (counting sort on i, insertion sort within a row) and the histories
-    carried over by the same merge as in :func:`build_pairs`. The result equals
-    :func:`build_pairs` on the same positions (tested). Costs O(moved x candidates + pairs
-    + n) instead of O(n x candidates).
-
-    ``tmp_ij`` is a scratch array like ``new_ij``; ``row`` an int64 scratch of n + 1.
-    Returns the number of pairs, or -1 if ``new_ij`` is too small.
-    """
-    nx = int(prm[P_GNX])
-    ny = int(prm[P_GNY])
-    skin = prm[P_SKIN]
-    cap = new_ij.shape[0]
-    nh = new_h.shape[1]
-    m = 0
-    for o in range(n_old):
-        i = old_ij[o, 0]
-        j = old_ij[o, 1]
-        if Q[i, MOVED] == 0 and Q[j, MOVED] == 0 and cell_idx[i] >= 0 and cell_idx[j] >= 0:
-            if m >= cap:
-                return -1
-            tmp_ij[m, 0] = i
-            tmp_ij[m, 1] = j
-            m += 1
-    for i in range(n):
-        if Q[i, MOVED] == 0:
-            continue
-        c = cell_idx[i]
-        if c < 0:  # retired
-            continue
-        cx = c // ny
-        cy = c - cx * ny
-        for ix in range(max(cx - 1, 0), min(cx + 2, nx)):
-            for iy in range(max(cy - 1, 0), min(cy + 2, ny)):
-                cc = ix * ny + iy
-                s0 = cell_start[cc]
-                s1 = cell_start[cc + 1]
-                if m + (s1 - s0) > cap:
-                    return -1
-                for s in range(s0, s1):  # branchless append (the test is unpredictable)
-                    j = cell_list[s]
-                    a = min(i, j)
-                    b = max(i, j)
-                    dx = P[b, X] - P[a, X]
-                    dy = P[b, Y] - P[a, Y]
-                    cut = P[a, R] + P[b, R] + skin
-                    tmp_ij[m, 0] = a
-                    tmp_ij[m, 1] = b
-                    m += ((j > i) | ((j < i) & (Q[j, MOVED] == 0))) & (
-                        dx * dx + dy * dy < cut * cut)
-    # counting sort on the first index, then insertion sort of each row
-    for i in range(n + 1):
-        row[i] = 0
-    for q in range(m):
-        row[tmp_ij[q, 0] + 1] += 1
-    for i in range(n):
-        row[i + 1] += row[i]
-    for q in range(m):
-        i = tmp_ij[q, 0]
-        t = row[i]
-        new_ij[t, 0] = i
-        new_ij[t, 1] = tmp_ij[q, 1]
-        row[i] = t + 1
-    # row[i] is now the end of row i (= start of row i + 1)
-    lo = 0
-    for i in range(n):
-        hi = row[i]
-        for a in range(lo + 1, hi):
-            v = new_ij[a, 1]
-            b = a - 1
-            while b >= lo and new_ij[b, 1] > v:
-                new_ij[b + 1, 1] = new_ij[b, 1]
-                b -= 1
-            new_ij[b + 1, 1] = v
-        lo = hi
-    o = 0
-    for k in range(m):
-        i = new_ij[k, 0]
-        j = new_ij[k, 1]
-        while o < n_old and (old_ij[o, 0] < i or (old_ij[o, 0] == i and old_ij[o, 1] < j)):
-            o += 1
-        if o < n_old and old_ij[o, 0] == i and old_ij[o, 1] == j:
-            for q in range(nh):
-                new_h[k, q] = old_h[o, q]
-        else:
-            for q in range(nh):
-                new_h[k, q] = 0.0
-    for i in range(n):
-        Q[i, MOVED] = 0
-    return m
 
 
 def grid_params(

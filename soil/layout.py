@@ -12,15 +12,15 @@ NPF = 15
 # tried: second-order damping, but the stable step of a damped spring fell by 20-40 %.)
 
 # particle ints; MOVED: the particle was integrated (so may have moved) since the last
-# neighbour-list rebuild (see grid.build_pairs_moved)
+# neighbour-list update (see soil.pairs.update_pairs)
 AWAKE, QUIET, NB0, NBB, MOVED = range(5)
 NPI = 5
 
-# pair floats (SoilSim.pair_h): the two contact histories (tangential spring displacement
-# (m), rolling spring moment (N m)), then per-pair constants of the soil-soil law computed
-# once when the pair enters the list (PC_RS == 0 marks "not computed yet"): r_i + r_j,
-# R*, r_i / (r_i + r_j), alpha sqrt(2 E* m*), alpha sqrt(8 G* m*), 4.5 E* mu_r^2 R*^2,
-# 2 eta_r sqrt(I_r 4.5 E* mu_r^2 R*^2) (see step.pair_constants).
+# pair floats (SoilSim.pair_h, one row per slot of the pair table, see soil.pairs): the
+# two contact histories (tangential spring displacement (m), rolling spring moment (N m)),
+# then per-pair constants of the soil-soil law computed once when the pair enters the
+# table: r_i + r_j, R*, r_i / (r_i + r_j), alpha sqrt(2 E* m*), alpha sqrt(8 G* m*),
+# 4.5 E* mu_r^2 R*^2, 2 eta_r sqrt(I_r 4.5 E* mu_r^2 R*^2) (see pairs.set_pair_constants).
 PH_T, PH_R, PC_RS, PC_RSTAR, PC_FI, PC_AN, PC_AT, PC_BR, PC_AR = range(9)
 NPH = 9
 
@@ -101,13 +101,10 @@ NPRM = 35
     C_LATE_WAKE,
     C_NWAKE,
     C_NSLEEP,
-    C_SWAP,
     C_BREAK_SIDE,
     C_RETIRED,
-) = range(16)
-NCNT = 16
-# C_SWAP: 1 when the driver's last rebuild left the pair list in the new_ij / new_h buffers
-# (the driver swaps the two buffers instead of copying; SoilSim swaps the attributes)
+) = range(15)
+NCNT = 15
 
 # side-restraint floats per particle (SoilSim.side; see soil.step.side_forces): anchor
 # position, spring stiffness (N/m), dashpot (N s/m), failure displacement (m), 1 = intact

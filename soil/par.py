@@ -28,10 +28,8 @@ from .layout import (
     C_NACT_BOND,
     C_NACT_P,
     C_NACT_PAIR,
-    C_NPAIR,
     C_REFRESH,
     C_STEP,
-    C_SWAP,
     ERR_NONFINITE,
     FX,
     FY,
@@ -74,7 +72,6 @@ from .step import (
     pair_range,
     place_tools,
     rebuild,
-    rebuild_into,
     refresh_active,
     side_forces,
     sleep_update,
@@ -190,9 +187,9 @@ def _sum_walls_kick(P, wall_h, act_p, nact, prm, dt, ldamp, buf, nch):
 
 @njit_serial
 def advance_kernel_par(
-    nsub, dt, P, Q, pair_ij, pair_h, new_ij, new_h, bond_ij, bond_p, bond_f, bond_st,
+    nsub, dt, P, Q, pair_ij, pair_h, nbr, mark, bond_ij, bond_p, bond_f, bond_st,
     seg, seg_i, tool_q, segw, th_t, th_r, wall_h, side, seg_load, act_p, act_pair, act_bond,
-    cell_start, cell_list, cell_idx, dmin, prm, cnt, tmp_ij, row, buf,
+    cell_start, cell_list, cell_idx, dmin, prm, cnt, buf,
 ):
     """:func:`soil.step.advance_kernel` with the particle, pair and bond loops in parallel.
 
@@ -200,7 +197,6 @@ def advance_kernel_par(
     """
     n = P.shape[0]
     nch = buf.shape[0]
-    cnt[C_SWAP] = 0  # as in soil.step.advance_kernel: rebuilds swap the pair buffers
     half_skin2 = (0.5 * prm[P_SKIN]) ** 2
     gx = prm[P_GX]
     gy = prm[P_GY]
@@ -208,26 +204,20 @@ def advance_kernel_par(
     sleep_on = prm[P_SLEEP] != 0.0
     every = max(int(prm[P_SLEEP_EVERY]), 1)
     side_on = side.shape[0] > 0
-    if cnt[C_NPAIR] < 0:
-        rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
-                tmp_ij, row, cnt)
-        if cnt[C_ERR] != 0:
-            return cnt[C_ERR]
     if cnt[C_REFRESH] != 0:
-        refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
+        refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair, act_bond,
+                       cnt)
     for k in range(nsub):
         n_far = _kick_drift_reset(P, Q, act_p, cnt[C_NACT_P], dt, half_skin2, gx, gy, buf, nch)
         if n_far > 0:
-            if not rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
-                                new_ij, new_h, tmp_ij, row, cnt):
+            if not rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+                           cnt):
                 return cnt[C_ERR]
-            pair_ij, new_ij = new_ij, pair_ij
-            pair_h, new_h = new_h, pair_h
-            cnt[C_SWAP] = 1 - cnt[C_SWAP]
         if cnt[C_REFRESH] != 0:
             # the awake set only changes at the end of a substep, so the forces just reset
             # belong to the same particles
-            refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
+            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair,
+                           act_bond, cnt)
         place_tools(seg, seg_i, tool_q, (k + 1) * dt, segw)
         nbrk = _pairs_bonds(P, Q, pair_ij, pair_h, act_pair, cnt[C_NACT_PAIR], bond_ij, bond_p,
                             bond_f, bond_st, act_bond, cnt[C_NACT_BOND], prm, dt, cnt, buf, nch)
@@ -247,6 +237,7 @@ def advance_kernel_par(
             sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, segw,
                          prm, cell_start, cell_list, dmin, cnt)
         if cnt[C_REFRESH] != 0:
-            refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
+            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair,
+                           act_bond, cnt)
     return 0
 

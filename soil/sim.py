@@ -12,6 +12,7 @@ from . import _jit
 from . import layout as L
 from ._jit import set_threads
 from .grid import grid_params
+from .pairs import REV_SLOTS, ROW_SLOTS, flat_pairs, load_rows
 from .params import BOND_FRACTION, RAYLEIGH_FRACTION, SoilParams
 from .stability import BondNetwork
 from .step import advance_kernel, rebuild, refresh_active
@@ -32,8 +33,6 @@ SKIN_FRACTION = 1.25
 #: are retired for good (m), with sleeping on (soil.step, "Sleeping"). The env widens it
 #: where its knife reaches farther (shovel_env.coupling.DemBackend).
 RETIRE_MARGIN_M = 1.0
-#: Pair-list capacity per particle (half list; a dense plane packing has about 3).
-PAIRS_PER_PARTICLE = 8
 #: Height of the neighbour grid above the soil surface (m); higher particles are clamped
 #: into the top cells (correct, only slower).
 GRID_HEADROOM_M = 1.0
@@ -291,16 +290,15 @@ class SoilSim:
         self.seg_load = np.zeros((ns, 3))
 
         # -- contacts, grid, counters
-        cap = PAIRS_PER_PARTICLE * n + 16
+        # the pair table (soil.pairs): ROW_SLOTS slots per particle, filled from the bed's
+        # contact list (its histories) and brought up to date by the first rebuild below
+        cap = ROW_SLOTS * max(n, 1)
         self.pair_ij = np.zeros((cap, 2), dtype=np.int64)
         self.pair_h = np.zeros((cap, L.NPH))
-        npt = bed.pair_ij.shape[0]
-        self.pair_ij[:npt] = bed.pair_ij
-        self.pair_h[:npt, : L.PH_R + 1] = bed.pair_h
-        self.new_ij = np.zeros_like(self.pair_ij)
-        self.new_h = np.zeros_like(self.pair_h)
-        self.tmp_ij = np.zeros_like(self.pair_ij)
-        self.row = np.zeros(n + 1, dtype=np.int64)
+        self.nbr = np.zeros((n, 2 + REV_SLOTS), dtype=np.int64)
+        self.mark = np.zeros(n, dtype=np.int64)
+        bed_ij = bed.pair_ij.astype(np.int64)
+        bed_h = np.asarray(bed.pair_h, dtype=np.float64)
         self._buf = np.zeros((0, n, 3))  # per-thread force buffers of the parallel kernel
         self.wall_h = bed.wall_h.copy()
         r_max = float(r.max()) if n else p.radius_m
@@ -350,13 +348,16 @@ class SoilSim:
         prm[L.P_RETIRE_X1] = bed.length_m + self.retire_margin_m
         self.prm = prm
         self.cnt = np.zeros(L.NCNT, dtype=np.int64)
-        self.cnt[L.C_NPAIR] = npt
+        if not load_rows(self.P, prm, n, bed_ij, bed_h, bed_ij.shape[0], self.pair_ij,
+                         self.pair_h, self.nbr):
+            raise RuntimeError("pair table capacity exceeded by the bed's contact list")
+        self.cnt[L.C_NPAIR] = bed_ij.shape[0]
         self.time_s = 0.0
         rebuild(self.P, Q, n, prm, self.cell_start, self.cell_list, self.cell_idx, self.pair_ij,
-                self.pair_h, self.new_ij, self.new_h, self.tmp_ij, self.row, self.cnt)
+                self.pair_h, self.nbr, self.cnt)
         self._check_error()
-        refresh_active(n, Q, self.pair_ij, self.bond_ij, self.bond_st, self.act_p,
-                       self.act_pair, self.act_bond, self.cnt)
+        refresh_active(n, Q, self.pair_ij, self.nbr, self.mark, self.bond_ij, self.bond_st,
+                       self.act_p, self.act_pair, self.act_bond, self.cnt)
         self._initial = self.copy_state()
 
     # ------------------------------------------------------------------ variation
@@ -533,11 +534,11 @@ class SoilSim:
         self.tool_q[:] = q
         self.seg_load[:] = 0.0
         args = (
-            nsub, dt, self.P, self.Q, self.pair_ij, self.pair_h, self.new_ij, self.new_h,
+            nsub, dt, self.P, self.Q, self.pair_ij, self.pair_h, self.nbr, self.mark,
             self.bond_ij, self.bond_p, self.bond_f, self.bond_st, self.seg, self.seg_i,
             self.tool_q, self.segw, self.th_t, self.th_r, self.wall_h, self.side, self.seg_load,
             self.act_p, self.act_pair, self.act_bond, self.cell_start, self.cell_list,
-            self.cell_idx, self.dmin, self.prm, self.cnt, self.tmp_ij, self.row,
+            self.cell_idx, self.dmin, self.prm, self.cnt,
         )
         # (numba.get_num_threads costs ~9 us a call: only asked when threads are wanted)
         nth = 1
@@ -551,11 +552,6 @@ class SoilSim:
             err = advance_kernel_par(*args, self._buf)
         else:
             err = advance_kernel(*args)
-        if self.cnt[L.C_SWAP]:
-            # the kernel left the pair list in the other buffer pair (it swaps, not copies)
-            self.pair_ij, self.new_ij = self.new_ij, self.pair_ij
-            self.pair_h, self.new_h = self.new_h, self.pair_h
-            self.cnt[L.C_SWAP] = 0
         self.time_s += duration_s
         if err:
             self._check_error()
@@ -583,9 +579,9 @@ class SoilSim:
         return Loads(force, moment, tot_f, tot_m, float(duration_s), int(nsub))
 
     # ------------------------------------------------------------------ state
-    _STATE = ("P", "Q", "pair_ij", "pair_h", "bond_f", "bond_st", "th_t", "th_r", "wall_h",
-              "act_p", "act_pair", "act_bond", "cnt", "cell_start", "cell_list", "cell_idx",
-              "side")
+    _STATE = ("P", "Q", "pair_ij", "pair_h", "nbr", "bond_f", "bond_st", "th_t", "th_r",
+              "wall_h", "act_p", "act_pair", "act_bond", "cnt", "cell_start", "cell_list",
+              "cell_idx", "side")
 
     def copy_state(self) -> dict:
         """A deep copy of the dynamic state (restore with :meth:`restore_state`)."""
@@ -718,6 +714,17 @@ class SoilSim:
         """(n_bonds, 3) elastic bond normal force (N, + tension), shear force (N), bending
         moment (N m), slab units, as at the last substep (copy)."""
         return self.bond_f.copy()
+
+    def pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current Verlet pair list in lexicographic order: (k, 2) int64 ``(i, j), i < j``
+        and (k, NPH) float64 histories and constants (``soil.layout`` ``PH_*``, ``PC_*``)."""
+        k = int(self.cnt[L.C_NPAIR])
+        ij = np.zeros((k, 2), dtype=np.int64)
+        h = np.zeros((k, L.NPH))
+        got = flat_pairs(self.n, self.pair_ij, self.pair_h, self.nbr, ij, h)
+        if got != k:
+            raise RuntimeError(f"pair table holds {got} pairs, its counter says {k}")
+        return ij, h
 
     @property
     def n_rebuilds(self) -> int:

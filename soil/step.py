@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from ._jit import njit_always_inline, njit_serial
-from .grid import bin_particles, build_pairs, build_pairs_moved
+from .grid import bin_particles
 from .laws import hertz_mindlin
 from .layout import (
     AWAKE,
@@ -68,7 +68,6 @@ from .layout import (
     C_REFRESH,
     C_RETIRED,
     C_STEP,
-    C_SWAP,
     ERR_CELL_CROWDED,
     ERR_NONFINITE,
     ERR_PAIR_CAPACITY,
@@ -78,7 +77,6 @@ from .layout import (
     IM,
     MOVED,
     NBB,
-    P_AL_SS,
     P_AL_ST,
     P_BIN_L,
     P_D_SLEEP,
@@ -157,31 +155,25 @@ from .layout import (
     X,
     Y,
 )
-
-#: Moved-only neighbour search below this share (1/2) of moved particles.
-MOVED_SEARCH_MAX_FRACTION_INV = 2
+from .pairs import active_pairs, update_pairs
 
 
 # --------------------------------------------------------------------------- activity
 @njit_serial
-def refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt):
+def refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair, act_bond,
+                   cnt):
     """Lists of awake particles, pairs and intact bonds with at least one awake member and
     no retired one (``Q[:, AWAKE]``: 1 awake, 0 asleep, -1 retired for good, see
-    :func:`sleep_update`; a retired particle exerts and feels no force)."""
+    :func:`sleep_update`; a retired particle exerts and feels no force). The pairs come in
+    lexicographic order from the rows of the awake particles and their partners
+    (:func:`soil.pairs.active_pairs`)."""
     k = 0
     for i in range(n):
         if Q[i, AWAKE] > 0:
             act_p[k] = i
             k += 1
     cnt[C_NACT_P] = k
-    k = 0
-    for p in range(cnt[C_NPAIR]):
-        qi = Q[pair_ij[p, 0], AWAKE]
-        qj = Q[pair_ij[p, 1], AWAKE]
-        if (qi > 0 or qj > 0) and qi >= 0 and qj >= 0:
-            act_pair[k] = p
-            k += 1
-    cnt[C_NACT_PAIR] = k
+    cnt[C_NACT_PAIR] = active_pairs(n, Q, pair_ij, nbr, act_p, k, act_pair, mark)
     k = 0
     for b in range(bond_ij.shape[0]):
         qi = Q[bond_ij[b, 0], AWAKE]
@@ -194,55 +186,22 @@ def refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, c
 
 
 @njit_serial
-def rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij,
-                 new_h, tmp_ij, row, cnt):
-    """Re-bin particles and build the pair list from ``pair_ij``/``pair_h`` into
-    ``new_ij``/``new_h``, carrying the contact histories over. Returns False on error.
-
-    When fewer than 1/MOVED_SEARCH_MAX_FRACTION_INV of the particles are flagged
-    ``Q[:, MOVED]`` the search runs from them only (:func:`soil.grid.build_pairs_moved`,
-    same list as a full search), otherwise the full :func:`soil.grid.build_pairs` is
-    cheaper (measured on the default bed: 95 / 254 / 385 us with 0 / 30 / 60 % of the
-    particles moved at random, 357 us for the full search). The flags are cleared.
-    """
+def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr, cnt):
+    """Re-bin the particles and bring the pair table up to date from the moved ones
+    (:func:`soil.pairs.update_pairs`; histories carried over). Returns False on error
+    (``cnt[C_ERR]`` set)."""
     bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
-    n_moved = 0
-    for i in range(n):
-        n_moved += Q[i, MOVED]
-    if n_moved * MOVED_SEARCH_MAX_FRACTION_INV < n:
-        k = build_pairs_moved(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
-                              cnt[C_NPAIR], new_ij, new_h, tmp_ij, row)
-    else:
-        k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
-                        cnt[C_NPAIR], new_ij, new_h)
-        for i in range(n):
-            Q[i, MOVED] = 0
-    if k == -2:
+    d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr)
+    if d == -(1 << 41):
         cnt[C_ERR] = ERR_CELL_CROWDED
         return False
-    if k == -1:
+    if d == -(1 << 40):
         cnt[C_ERR] = ERR_PAIR_CAPACITY
         return False
-    cnt[C_NPAIR] = k
-    pair_constants(P, new_ij, new_h, k, prm)
+    cnt[C_NPAIR] += d
     cnt[C_NREBUILD] += 1
     cnt[C_REFRESH] = 1
     return True
-
-
-@njit_serial
-def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
-            tmp_ij, row, cnt):
-    """:func:`rebuild_into`, then the new list copied back into ``pair_ij``/``pair_h``."""
-    if not rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
-                        new_ij, new_h, tmp_ij, row, cnt):
-        return
-    nh = pair_h.shape[1]
-    for p in range(cnt[C_NPAIR]):
-        pair_ij[p, 0] = new_ij[p, 0]
-        pair_ij[p, 1] = new_ij[p, 1]
-        for c in range(nh):
-            pair_h[p, c] = new_h[p, c]
 
 
 # --------------------------------------------------------------------------- phases
@@ -277,50 +236,10 @@ def zero_forces(P, act_p, nact, gx, gy):
         P[i, TQ] = 0.0
 
 
-@njit_serial
-def pair_constants(P, pair_ij, pair_h, npair, prm):
-    """Per-pair constants of the soil-soil law for the pairs that lack them (PC_RS == 0).
-
-    With ``q = (R* delta)^(1/4)`` the damping coefficients of :func:`soil.laws.hertz_mindlin`
-    factor as ``alpha sqrt(S_n m*) = alpha sqrt(2 E* m*) q``, ``alpha sqrt(S_t m*) =
-    alpha sqrt(8 G* m*) q`` and ``2 eta_r sqrt(I_r k_r) = 2 eta_r sqrt(I_r 4.5 E* mu_r^2
-    R*^2) q``; the constant factors depend on the pair only, so they are computed once when
-    the pair enters the list and carried over with the contact histories.
-    """
-    e_s = prm[P_E_SS]
-    g_s = prm[P_G_SS]
-    mur = prm[P_MUR_SS]
-    al = prm[P_AL_SS]
-    eta = prm[P_ETA_R]
-    for p in range(npair):
-        if pair_h[p, PC_RS] != 0.0:
-            continue
-        i = pair_ij[p, 0]
-        j = pair_ij[p, 1]
-        ri = P[i, R]
-        rj = P[j, R]
-        rs = ri + rj
-        mi = P[i, M]
-        mj = P[j, M]
-        mstar = mi * mj / (mi + mj)
-        rstar = ri * rj / rs
-        iri = 1.4 * mi * ri * ri
-        irj = 1.4 * mj * rj * rj
-        iroll = iri * irj / (iri + irj)
-        br = 4.5 * e_s * mur * mur * rstar * rstar
-        pair_h[p, PC_RS] = rs
-        pair_h[p, PC_RSTAR] = rstar
-        pair_h[p, PC_FI] = ri / rs
-        pair_h[p, PC_AN] = al * math.sqrt(2.0 * e_s * mstar)
-        pair_h[p, PC_AT] = al * math.sqrt(8.0 * g_s * mstar)
-        pair_h[p, PC_BR] = br
-        pair_h[p, PC_AR] = 2.0 * eta * math.sqrt(iroll * br)
-
-
 @njit_always_inline
 def _pair_law(P, pair_h, p, i, j, e43, g8, mu, mur, dt):
     """Soil-soil Hertz-Mindlin + EPSD law of pair p (the equations of soil.laws with the
-    per-pair constants of :func:`pair_constants`). Updates the histories and returns
+    per-pair constants of :func:`soil.pairs.set_pair_constants`). Updates the histories and returns
     ``(in_contact, fx, fy, tq_i, tq_j)``: the force on i and the torques on i and j."""
     dx = P[j, X] - P[i, X]
     dy = P[j, Y] - P[i, Y]
@@ -849,19 +768,17 @@ def sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, se
 # --------------------------------------------------------------------------- driver
 @njit_serial
 def advance_kernel(
-    nsub, dt, P, Q, pair_ij, pair_h, new_ij, new_h, bond_ij, bond_p, bond_f, bond_st,
+    nsub, dt, P, Q, pair_ij, pair_h, nbr, mark, bond_ij, bond_p, bond_f, bond_st,
     seg, seg_i, tool_q, segw, th_t, th_r, wall_h, side, seg_load, act_p, act_pair, act_bond,
-    cell_start, cell_list, cell_idx, dmin, prm, cnt, tmp_ij, row,
+    cell_start, cell_list, cell_idx, dmin, prm, cnt,
 ):
     """Run ``nsub`` substeps of ``dt`` seconds. Returns 0, or an error code (layout.ERR_*).
 
     Tools move rigidly from ``tool_q[:, 0:3]`` (x, y, theta at the start of the batch) with
     constant velocities ``tool_q[:, 3:6]``; ``seg_load`` accumulates per-substep loads.
+    The pair table (``pair_ij``, ``pair_h``, ``nbr``) is described in :mod:`soil.pairs`.
     """
     n = P.shape[0]
-    # the pair list lives in (pair_ij, pair_h) or, after an odd number of rebuilds in this
-    # call, in (new_ij, new_h): a rebuild swaps the two buffers instead of copying
-    cnt[C_SWAP] = 0
     half_skin2 = (0.5 * prm[P_SKIN]) ** 2
     gx = prm[P_GX]
     gy = prm[P_GY]
@@ -869,23 +786,17 @@ def advance_kernel(
     sleep_on = prm[P_SLEEP] != 0.0
     every = max(int(prm[P_SLEEP_EVERY]), 1)
     side_on = side.shape[0] > 0
-    if cnt[C_NPAIR] < 0:
-        rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, new_ij, new_h,
-                tmp_ij, row, cnt)
-        if cnt[C_ERR] != 0:
-            return cnt[C_ERR]
     if cnt[C_REFRESH] != 0:
-        refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
+        refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair, act_bond,
+                       cnt)
     for k in range(nsub):
         if kick_drift(P, Q, act_p, cnt[C_NACT_P], dt, half_skin2):
-            if not rebuild_into(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
-                                new_ij, new_h, tmp_ij, row, cnt):
+            if not rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+                           cnt):
                 return cnt[C_ERR]
-            pair_ij, new_ij = new_ij, pair_ij
-            pair_h, new_h = new_h, pair_h
-            cnt[C_SWAP] = 1 - cnt[C_SWAP]
         if cnt[C_REFRESH] != 0:
-            refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
+            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair,
+                           act_bond, cnt)
         place_tools(seg, seg_i, tool_q, (k + 1) * dt, segw)
         zero_forces(P, act_p, cnt[C_NACT_P], gx, gy)
         pair_forces(P, Q, pair_ij, pair_h, act_pair, cnt[C_NACT_PAIR], prm, dt)
@@ -903,5 +814,6 @@ def advance_kernel(
             sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, segw,
                          prm, cell_start, cell_list, dmin, cnt)
         if cnt[C_REFRESH] != 0:
-            refresh_active(n, Q, pair_ij, bond_ij, bond_st, act_p, act_pair, act_bond, cnt)
+            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair,
+                           act_bond, cnt)
     return 0

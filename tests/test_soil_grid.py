@@ -48,51 +48,106 @@ def _kernel_grid(rng, n: int, length: float):
     return pos, rad, skin, P, Q, prm, cells
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_moved_only_rebuild_equals_full_rebuild(seed):
-    """Searching from the moved particles only gives the full search's list and histories."""
+def _table_from(n, ij, h, P, prm):
+    """A pair table (soil.pairs) loaded from a lexicographic list with histories h."""
     from soil import layout as L
-    from soil.grid import bin_particles, build_pairs, build_pairs_moved
+    from soil.pairs import REV_SLOTS, ROW_SLOTS, load_rows
+
+    pair_ij = np.zeros((ROW_SLOTS * n, 2), np.int64)
+    pair_h = np.zeros((ROW_SLOTS * n, L.NPH))
+    nbr = np.zeros((n, 2 + REV_SLOTS), np.int64)
+    assert load_rows(P, prm, n, ij, h, len(ij), pair_ij, pair_h, nbr)
+    return pair_ij, pair_h, nbr
+
+
+def _flat(n, pair_ij, pair_h, nbr):
+    from soil import layout as L
+    from soil.pairs import flat_pairs
+
+    ij = np.zeros((ROW_CAP * n, 2), np.int64)
+    h = np.zeros((ROW_CAP * n, L.NPH))
+    k = flat_pairs(n, pair_ij, pair_h, nbr, ij, h)
+    return ij[:k], h[:k]
+
+
+ROW_CAP = 16
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_pair_table_update_equals_full_search(seed):
+    """The pair table updated from the moved particles only holds, after each of several
+    rounds of motion (some particles retired on the way), exactly the full search's pairs
+    (soil.grid.build_pairs on the same positions, histories carried over by its merge), in
+    the same order; new pairs get zero histories and their own constants; the reverse index
+    lists every pair once, sorted."""
+    from soil import layout as L
+    from soil.grid import bin_particles, build_pairs
+    from soil.pairs import REV0, REVLEN, ROWLEN, update_pairs
 
     rng = np.random.default_rng(seed)
     n = 500
     pos, rad, skin, P, Q, prm, (cell_start, cell_list, cell_idx) = _kernel_grid(rng, n, 0.6)
+    P[:, L.M] = 2600.0 * 4.0 / 3.0 * np.pi * rad**3
+    prm[L.P_E_SS], prm[L.P_G_SS], prm[L.P_MUR_SS] = 1e8, 4e7, 0.3
+    prm[L.P_AL_SS], prm[L.P_ETA_R] = 0.5, 0.3
     cap = 16 * n
-    nh = 3
 
-    def full(old_ij, old_h, n_old):
+    def full(old_ij, old_h):
         bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
-        new_ij, new_h = np.zeros((cap, 2), np.int64), np.zeros((cap, nh))
-        k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h, n_old,
-                        new_ij, new_h)
+        new_ij, new_h = np.zeros((cap, 2), np.int64), np.zeros((cap, 2))
+        k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h[:, :2],
+                        len(old_ij), new_ij, new_h)
         return new_ij[:k].copy(), new_h[:k].copy()
 
-    ij0, h0 = full(np.zeros((1, 2), np.int64), np.zeros((1, nh)), 0)
-    h0 = rng.normal(size=h0.shape)  # histories to carry over
-    # move a random third of the particles (some far enough to change their pairs)
-    moved = rng.random(n) < 0.33
-    P[moved, L.X] += rng.normal(0.0, 0.003, moved.sum())
-    P[moved, L.Y] += rng.normal(0.0, 0.003, moved.sum())
-    ij_ref, h_ref = full(ij0, h0, len(ij0))
-    Q[:, L.MOVED] = moved
-    new_ij, new_h = np.zeros((cap, 2), np.int64), np.zeros((cap, nh))
-    k = build_pairs_moved(P, Q, n, prm, cell_start, cell_list, cell_idx, ij0, h0, len(ij0),
-                          new_ij, new_h, np.zeros((cap, 2), np.int64), np.zeros(n + 1, np.int64))
-    assert not np.array_equal(ij_ref, ij0)  # the motion did change the list
-    np.testing.assert_array_equal(new_ij[:k], ij_ref)
-    np.testing.assert_array_equal(new_h[:k], h_ref)
-    assert not Q[:, L.MOVED].any()  # the flags are cleared
+    ij, h2 = full(np.zeros((0, 2), np.int64), np.zeros((0, 2)))
+    h2 = rng.normal(size=h2.shape)  # histories to carry over
+    pair_ij, pair_h, nbr = _table_from(n, ij, h2, P, prm)
+    ref_ij, ref_h = ij, h2
+    changed = 0
+    for rnd in range(4):
+        moved = rng.random(n) < 0.3
+        P[moved, L.X] += rng.normal(0.0, 0.003, moved.sum())
+        P[moved, L.Y] += rng.normal(0.0, 0.003, moved.sum())
+        if rnd == 2:  # retire a few of the moved particles (they leave every pair)
+            ret = moved & (rng.random(n) < 0.1)
+            Q[ret, L.AWAKE] = -1
+        ref_ij_new, ref_h_new = full(ref_ij, ref_h)
+        changed += not np.array_equal(ref_ij_new, ref_ij)
+        Q[:, L.MOVED] = moved
+        d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr)
+        assert not Q[:, L.MOVED].any()  # the flags are cleared
+        got_ij, got_h = _flat(n, pair_ij, pair_h, nbr)
+        np.testing.assert_array_equal(got_ij, ref_ij_new)
+        np.testing.assert_array_equal(got_h[:, :2], ref_h_new)
+        assert d == len(ref_ij_new) - len(ref_ij)
+        # constants of every pair as the law defines them (1e-12: round-off of the formula)
+        i, j = got_ij.T
+        rs = rad[i] + rad[j]
+        np.testing.assert_allclose(got_h[:, L.PC_RS], rs, rtol=1e-12)
+        np.testing.assert_allclose(got_h[:, L.PC_RSTAR], rad[i] * rad[j] / rs, rtol=1e-12)
+        mstar = P[i, L.M] * P[j, L.M] / (P[i, L.M] + P[j, L.M])
+        np.testing.assert_allclose(got_h[:, L.PC_AN], 0.5 * np.sqrt(2e8 * mstar), rtol=1e-12)
+        # the reverse index: particle j lists the i of each pair (i, j), sorted
+        for b in range(n):
+            rev = nbr[b, REV0 : REV0 + nbr[b, REVLEN]]
+            np.testing.assert_array_equal(rev, np.sort(i[j == b]))
+        assert nbr[:, ROWLEN].sum() == len(got_ij)
+        ref_ij, ref_h = ref_ij_new, ref_h_new
+    assert changed == 4  # every round's motion changed the list
 
 
 def test_retired_particles_are_in_no_pair():
-    """Retired particles (Q[:, AWAKE] = -1) are binned nowhere: the full and the moved-only
-    search both give the all-pairs reference of the others."""
+    """Retired particles (Q[:, AWAKE] = -1) are binned nowhere: the full search and the
+    pair-table update (from a table that still holds the retired particles' pairs, most of
+    them not flagged as moved) both give the all-pairs reference of the others."""
     from soil import layout as L
-    from soil.grid import all_pairs_reference, bin_particles, build_pairs, build_pairs_moved
+    from soil.grid import all_pairs_reference, bin_particles, build_pairs
+    from soil.pairs import update_pairs
 
     rng = np.random.default_rng(3)
     n = 400
     pos, rad, skin, P, Q, prm, (cell_start, cell_list, cell_idx) = _kernel_grid(rng, n, 0.5)
+    P[:, L.M] = 1.0
     retired = rng.random(n) < 0.2
     Q[retired, L.AWAKE] = -1
     cap = 16 * n
@@ -104,10 +159,10 @@ def test_retired_particles_are_in_no_pair():
     k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, np.zeros((1, 2), np.int64),
                     np.zeros((1, 2)), 0, new_ij, new_h)
     np.testing.assert_array_equal(new_ij[:k], ref)
-    # moved-only search from an old list that still holds the retired particles' pairs
     old = all_pairs_reference(pos, rad, skin)
+    pair_ij, pair_h, nbr = _table_from(n, old, np.zeros((len(old), 2)), P, prm)
     Q[:, L.MOVED] = rng.random(n) < 0.3
-    k2 = build_pairs_moved(P, Q, n, prm, cell_start, cell_list, cell_idx, old,
-                           np.zeros((len(old), 2)), len(old), new_ij, new_h,
-                           np.zeros((cap, 2), np.int64), np.zeros(n + 1, np.int64))
-    np.testing.assert_array_equal(new_ij[:k2], ref)
+    d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr)
+    got, _ = _flat(n, pair_ij, pair_h, nbr)
+    np.testing.assert_array_equal(got, ref)
+    assert d == len(ref) - len(old)

@@ -1,0 +1,388 @@
+"""The contact pair table: Verlet pairs kept in per-particle rows, updated from the moved
+particles only.
+
+Layout. A pair ``(i, j), i < j`` lives in row ``i`` of a table with ``D`` slots per
+particle: slot ``p = i * D + k`` for ``k < nbr[i, ROWLEN]``, each row sorted by ``j``, so
+ascending slot numbers are the lexicographic order of the pairs (the order in which the
+force loops visit them: a list of slots built by scanning the rows in order is the same
+sequence of pairs as the compact lexicographic list of :func:`soil.grid.build_pairs`, and
+gives bit-identical force sums). ``pair_ij`` (n D, 2) holds ``(i, j)`` per slot and
+``pair_h`` (n D, NPH) the contact histories and per-pair constants (``soil.layout``
+``PH_*``, ``PC_*``). ``nbr`` (n, 2 + R) int64 holds per particle the row length
+(``ROWLEN``), and the particles ``a < i`` whose row holds ``i`` (``REVLEN`` of them from
+``REV0``, sorted): the reverse index that finds every pair of a particle in O(D).
+
+Update (:func:`update_pairs`). The particles flagged ``Q[:, MOVED]`` (the awake ones: the
+others' positions are bit-identical to those at the previous update) are visited in
+ascending order. For each, the 9-cell search gives the partners within ``r_i + r_j +
+skin``; its row is rewritten from the partners above it (histories carried over from the
+old row), and for each unmoved partner below it the pair is inserted into, kept in or
+(by the reverse index) removed from that partner's row. Pairs of two unmoved particles are
+not touched at all. A retired particle (in no grid cell, see :func:`soil.grid.bin_particles`)
+loses all its pairs. The result equals :func:`soil.grid.build_pairs` on the same positions,
+pair for pair and history for history (tested), at O(moved x candidates) cost instead of
+O(pairs + n): the compact list of the earlier driver copied, sorted and merged every pair
+(7 000 in the env, 90 % of them between sleeping particles) at each rebuild.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import njit_serial
+from .grid import MAX_CANDIDATES
+from .layout import (
+    AWAKE,
+    MOVED,
+    NPH,
+    P_AL_SS,
+    P_E_SS,
+    P_ETA_R,
+    P_G_SS,
+    P_GNX,
+    P_GNY,
+    P_MUR_SS,
+    P_SKIN,
+    PC_AN,
+    PC_AR,
+    PC_AT,
+    PC_BR,
+    PC_FI,
+    PC_RS,
+    PC_RSTAR,
+    M,
+    R,
+    X,
+    Y,
+)
+
+#: Columns of the ``nbr`` table: row length, reverse-index length, first reverse entry.
+ROWLEN, REVLEN, REV0 = 0, 1, 2
+#: Slots per particle row (pairs (i, j > i)) and per reverse index (pairs (a < i, i)).
+#: Within r_i + r_j + skin (skin 1.25 r) a disk has 6-8 neighbours in a dense packing; the
+#: settled beds reach at most 7 in a row (checked at construction, an overflow is an error).
+ROW_SLOTS = 16
+REV_SLOTS = 16
+
+
+@njit_serial
+def set_pair_constants(P, pair_h, p, i, j, prm) -> None:
+    """Per-pair constants of the soil-soil law of slot p (pair i, j).
+
+    With ``q = (R* delta)^(1/4)`` the damping coefficients of :func:`soil.laws.hertz_mindlin`
+    factor as ``alpha sqrt(S_n m*) = alpha sqrt(2 E* m*) q``, ``alpha sqrt(S_t m*) =
+    alpha sqrt(8 G* m*) q`` and ``2 eta_r sqrt(I_r k_r) = 2 eta_r sqrt(I_r 4.5 E* mu_r^2
+    R*^2) q``; the constant factors depend on the pair only, so they are computed once when
+    the pair enters the table and kept with its contact histories.
+    """
+    e_s = prm[P_E_SS]
+    ri = P[i, R]
+    rj = P[j, R]
+    rs = ri + rj
+    mi = P[i, M]
+    mj = P[j, M]
+    mstar = mi * mj / (mi + mj)
+    rstar = ri * rj / rs
+    iri = 1.4 * mi * ri * ri
+    irj = 1.4 * mj * rj * rj
+    iroll = iri * irj / (iri + irj)
+    mur = prm[P_MUR_SS]
+    br = 4.5 * e_s * mur * mur * rstar * rstar
+    al = prm[P_AL_SS]
+    pair_h[p, PC_RS] = rs
+    pair_h[p, PC_RSTAR] = rstar
+    pair_h[p, PC_FI] = ri / rs
+    pair_h[p, PC_AN] = al * math.sqrt(2.0 * e_s * mstar)
+    pair_h[p, PC_AT] = al * math.sqrt(8.0 * prm[P_G_SS] * mstar)
+    pair_h[p, PC_BR] = br
+    pair_h[p, PC_AR] = 2.0 * prm[P_ETA_R] * math.sqrt(iroll * br)
+
+
+@njit_serial
+def _rev_add(nbr, i, a) -> bool:
+    """Insert a into the (sorted) reverse index of i; False if it is full."""
+    c = nbr[i, REVLEN]
+    if REV0 + c >= nbr.shape[1]:
+        return False
+    k = REV0 + c
+    while k > REV0 and nbr[i, k - 1] > a:
+        nbr[i, k] = nbr[i, k - 1]
+        k -= 1
+    nbr[i, k] = a
+    nbr[i, REVLEN] = c + 1
+    return True
+
+
+@njit_serial
+def _rev_remove(nbr, i, a) -> None:
+    """Remove a from the (sorted) reverse index of i."""
+    c = nbr[i, REVLEN]
+    k = REV0
+    while k < REV0 + c and nbr[i, k] != a:
+        k += 1
+    if k == REV0 + c:
+        return
+    for t in range(k, REV0 + c - 1):
+        nbr[i, t] = nbr[i, t + 1]
+    nbr[i, REVLEN] = c - 1
+
+
+@njit_serial
+def _row_insert(P, pair_ij, pair_h, nbr, a, j, prm) -> bool:
+    """Insert pair (a, j) into row a at its sorted place (zero histories, new constants)."""
+    d = pair_ij.shape[0] // nbr.shape[0]
+    c = nbr[a, ROWLEN]
+    if c >= d:
+        return False
+    base = a * d
+    k = c
+    while k > 0 and pair_ij[base + k - 1, 1] > j:
+        pair_ij[base + k, 0] = a
+        pair_ij[base + k, 1] = pair_ij[base + k - 1, 1]
+        for q in range(NPH):
+            pair_h[base + k, q] = pair_h[base + k - 1, q]
+        k -= 1
+    p = base + k
+    pair_ij[p, 0] = a
+    pair_ij[p, 1] = j
+    for q in range(NPH):
+        pair_h[p, q] = 0.0
+    set_pair_constants(P, pair_h, p, a, j, prm)
+    nbr[a, ROWLEN] = c + 1
+    return True
+
+
+@njit_serial
+def _row_remove(pair_ij, pair_h, nbr, a, j) -> None:
+    """Remove pair (a, j) from row a (the entries after it move up one slot)."""
+    d = pair_ij.shape[0] // nbr.shape[0]
+    c = nbr[a, ROWLEN]
+    base = a * d
+    k = 0
+    while k < c and pair_ij[base + k, 1] != j:
+        k += 1
+    if k == c:
+        return
+    for t in range(k, c - 1):
+        pair_ij[base + t, 1] = pair_ij[base + t + 1, 1]
+        for q in range(NPH):
+            pair_h[base + t, q] = pair_h[base + t + 1, q]
+    nbr[a, ROWLEN] = c - 1
+
+
+@njit_serial
+def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr) -> int:
+    """Bring the table up to date with the current positions (see the module docstring).
+
+    Needs the particles binned at these positions (:func:`soil.grid.bin_particles`). Clears
+    the ``MOVED`` flags. Returns the change in the number of pairs, or ``-(1 << 40)`` if a
+    row or reverse index is full, ``-(1 << 41)`` if a cell neighbourhood holds more than
+    MAX_CANDIDATES particles.
+    """
+    nx = int(prm[P_GNX])
+    ny = int(prm[P_GNY])
+    skin = prm[P_SKIN]
+    d = pair_ij.shape[0] // n
+    cand = np.empty(MAX_CANDIDATES, dtype=np.int64)
+    oldj = np.empty(max(d, nbr.shape[1] - REV0), dtype=np.int64)
+    oldh = np.empty((d, NPH))
+    delta = 0
+    for i in range(n):
+        retired = cell_idx[i] < 0
+        if Q[i, MOVED] == 0 and not (
+                retired and (nbr[i, ROWLEN] > 0 or nbr[i, REVLEN] > 0)):
+            continue
+        # partners within the cut-off (none for a retired particle), sorted
+        m = 0
+        if not retired:
+            c = cell_idx[i]
+            cx = c // ny
+            cy = c - cx * ny
+            xi = P[i, X]
+            yi = P[i, Y]
+            ri = P[i, R]
+            for ix in range(max(cx - 1, 0), min(cx + 2, nx)):
+                for iy in range(max(cy - 1, 0), min(cy + 2, ny)):
+                    cc = ix * ny + iy
+                    s0 = cell_start[cc]
+                    s1 = cell_start[cc + 1]
+                    if m + (s1 - s0) > MAX_CANDIDATES:
+                        return -(1 << 41)
+                    for s in range(s0, s1):  # branchless append (the test is unpredictable)
+                        j = cell_list[s]
+                        # the pair test in (min, max) order, symmetric in i and j
+                        sg = 1.0 if j > i else -1.0
+                        dx = sg * (P[j, X] - xi)
+                        dy = sg * (P[j, Y] - yi)
+                        cut = ri + P[j, R] + skin if j > i else P[j, R] + ri + skin
+                        cand[m] = j
+                        m += (j != i) & (dx * dx + dy * dy < cut * cut)
+            for a in range(1, m):
+                v = cand[a]
+                b = a - 1
+                while b >= 0 and cand[b] > v:
+                    cand[b + 1] = cand[b]
+                    b -= 1
+                cand[b + 1] = v
+        # row i from the partners above i, histories from the old row (untouched when its
+        # partners are unchanged, the common case)
+        base = i * d
+        nold = nbr[i, ROWLEN]
+        first = 0
+        while first < m and cand[first] < i:
+            first += 1
+        same = m - first == nold
+        if same:
+            for o in range(nold):
+                if pair_ij[base + o, 1] != cand[first + o]:
+                    same = False
+                    break
+        if not same:
+            if m - first > d:
+                return -(1 << 40)
+            for o in range(nold):
+                oldj[o] = pair_ij[base + o, 1]
+                for q in range(NPH):
+                    oldh[o, q] = pair_h[base + o, q]
+            o = 0
+            k = 0
+            for a in range(first, m):
+                j = cand[a]
+                while o < nold and oldj[o] < j:
+                    _rev_remove(nbr, oldj[o], i)
+                    delta -= 1
+                    o += 1
+                p = base + k
+                pair_ij[p, 0] = i
+                pair_ij[p, 1] = j
+                if o < nold and oldj[o] == j:
+                    for q in range(NPH):
+                        pair_h[p, q] = oldh[o, q]
+                    o += 1
+                else:
+                    for q in range(NPH):
+                        pair_h[p, q] = 0.0
+                    set_pair_constants(P, pair_h, p, i, j, prm)
+                    if not _rev_add(nbr, j, i):
+                        return -(1 << 40)
+                    delta += 1
+                k += 1
+            while o < nold:
+                _rev_remove(nbr, oldj[o], i)
+                delta -= 1
+                o += 1
+            nbr[i, ROWLEN] = k
+        # pairs with unmoved partners below i (moved ones below i were settled from their
+        # own rows, which come first): a merge of the partners found below i with the
+        # reverse index (both sorted) drops the pairs no longer found and adds the new ones
+        nrev = nbr[i, REVLEN]
+        same = nrev == first
+        if same:
+            for t in range(first):
+                if nbr[i, REV0 + t] != cand[t]:
+                    same = False
+                    break
+        if not same:
+            for t in range(nrev):
+                oldj[t] = nbr[i, REV0 + t]
+            t = 0
+            for r in range(nrev + 1):
+                a_old = oldj[r] if r < nrev else i
+                while t < first and cand[t] < a_old:
+                    a = cand[t]  # found, not indexed: a new pair (a, i)
+                    if Q[a, MOVED] == 0:
+                        if not _row_insert(P, pair_ij, pair_h, nbr, a, i, prm):
+                            return -(1 << 40)
+                        if not _rev_add(nbr, i, a):
+                            return -(1 << 40)
+                        delta += 1
+                    t += 1
+                if r == nrev:
+                    break
+                if t < first and cand[t] == a_old:
+                    t += 1  # found and indexed: kept
+                elif Q[a_old, MOVED] == 0:
+                    # indexed, no longer found
+                    _row_remove(pair_ij, pair_h, nbr, a_old, i)
+                    _rev_remove(nbr, i, a_old)
+                    delta -= 1
+    for i in range(n):
+        Q[i, MOVED] = 0
+    return delta
+
+
+@njit_serial
+def active_pairs(n, Q, pair_ij, nbr, act_p, nact_p, act_pair, mark) -> int:
+    """Slots of the pairs with at least one awake member and no retired one, in ascending
+    (lexicographic) order; returns their number. Only the rows of the awake particles and
+    of their partners below them are visited. ``mark`` is an int64 scratch of n entries, all
+    zero on entry and on return."""
+    d = pair_ij.shape[0] // n
+    for k in range(nact_p):
+        i = act_p[k]
+        mark[i] = 1
+        for r in range(nbr[i, REVLEN]):
+            mark[nbr[i, REV0 + r]] = 1
+    k = 0
+    for a in range(n):
+        if mark[a] == 0:
+            continue
+        mark[a] = 0
+        qa = Q[a, AWAKE]
+        if qa < 0:
+            continue
+        base = a * d
+        for c in range(nbr[a, ROWLEN]):
+            p = base + c
+            qb = Q[pair_ij[p, 1], AWAKE]
+            if (qa > 0 or qb > 0) and qb >= 0:
+                act_pair[k] = p
+                k += 1
+    return k
+
+
+@njit_serial
+def load_rows(P, prm, n, flat_ij, flat_h, nflat, pair_ij, pair_h, nbr) -> bool:
+    """Fill the table from a lexicographic list: its first ``flat_h.shape[1]`` columns (the
+    contact histories), the per-pair constants computed. Returns False if a row or reverse
+    index overflows."""
+    d = pair_ij.shape[0] // n
+    for i in range(n):
+        nbr[i, ROWLEN] = 0
+        nbr[i, REVLEN] = 0
+    nh = flat_h.shape[1]
+    for q in range(nflat):
+        i = flat_ij[q, 0]
+        j = flat_ij[q, 1]
+        c = nbr[i, ROWLEN]
+        if c >= d:
+            return False
+        p = i * d + c
+        pair_ij[p, 0] = i
+        pair_ij[p, 1] = j
+        for t in range(NPH):
+            pair_h[p, t] = flat_h[q, t] if t < nh else 0.0
+        set_pair_constants(P, pair_h, p, i, j, prm)
+        nbr[i, ROWLEN] = c + 1
+        if not _rev_add(nbr, j, i):
+            return False
+    return True
+
+
+@njit_serial
+def flat_pairs(n, pair_ij, pair_h, nbr, out_ij, out_h) -> int:
+    """Copy the table into a compact lexicographic list (out arrays of at least the pair
+    count); returns the number of pairs."""
+    d = pair_ij.shape[0] // n
+    k = 0
+    for i in range(n):
+        for c in range(nbr[i, ROWLEN]):
+            p = i * d + c
+            out_ij[k, 0] = i
+            out_ij[k, 1] = pair_ij[p, 1]
+            for q in range(out_h.shape[1]):
+                out_h[k, q] = pair_h[p, q]
+            k += 1
+    return k
