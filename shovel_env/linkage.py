@@ -124,22 +124,6 @@ class _Resultant:
     q: float
     m: float
 
-    @staticmethod
-    def of(
-        local: np.ndarray, forces: np.ndarray, moments: np.ndarray, origin: tuple[float, float]
-    ) -> _Resultant:
-        """Reduce loads at body points ``local`` (k, 2) to the body point ``origin``."""
-        lx = local[:, 0] - origin[0]
-        ly = local[:, 1] - origin[1]
-        fx, fy = forces[:, 0], forces[:, 1]
-        return _Resultant(
-            float(fx.sum()),
-            float(fy.sum()),
-            float((lx * fy - ly * fx).sum()),
-            float((lx * fx + ly * fy).sum()),
-            float(moments.sum()),
-        )
-
     def couple(self, c: float, s: float) -> float:
         """Moment about O at orientation (cos, sin), N m."""
         return c * self.p - s * self.q + self.m
@@ -248,6 +232,10 @@ class Linkage:
         self._shaft_rads = 0.0
         self._build_space(x0_m, int(solver_iterations))
         self._loads: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # per load name: the rod and distal resultants as one 10-vector (see _reduction),
+        # and the reduction matrix of its points (reused while the points are the same)
+        self._load_res: dict[str, np.ndarray] = {}
+        self._reductions: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._flatten_loads()
         self.time_s = 0.0
         #: Mean shaft torque over the last step, N m (positive: driving the crank).
@@ -408,8 +396,7 @@ class Linkage:
                 ) from None
         else:
             local = self._world_to_rod(np.asarray(at_m, dtype=float).reshape(1, 2))
-        self._loads[name] = (local, f, np.array([float(moment_Nm)]))
-        self._flatten_loads()
+        self._hold(name, local, f, np.array([float(moment_Nm)]))
 
     def set_distributed_load(
         self, name: str, points_m: np.ndarray, forces_N: np.ndarray, moments_Nm: np.ndarray
@@ -436,33 +423,58 @@ class Linkage:
             raise ValueError(
                 f"points_local_m, forces_N, moments_Nm have {len(p)}, {len(f)}, {len(m)} rows"
             )
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
+        if not (np.isfinite(p).all() and np.isfinite(f).all() and np.isfinite(m).all()):
             raise ValueError(f"load {name!r} contains NaN or inf")
-        self._loads[name] = (p, f, m)
-        self._flatten_loads()
+        self._hold(name, p, f, m)
 
     def clear_loads(self, name: str | None = None) -> None:
         """Remove one held load by name, or all of them."""
         if name is None:
             self._loads.clear()
+            self._load_res.clear()
         else:
             self._loads.pop(name, None)
+            self._load_res.pop(name, None)
+        self._flatten_loads()
+
+    def _reduction(self, local: np.ndarray) -> np.ndarray:
+        """(10, 3k) matrix taking [F_x; F_y; M] of loads at the rod-frame points ``local``
+        (k, 2) to the :class:`_Resultant` fields (fx, fy, p, q, m) about the rod's centre
+        of mass (rows 0-4) and, for the points beyond the gauge, about the distal part's
+        (rows 5-9)."""
+        k = len(local)
+        a = np.zeros((10, 3 * k))
+        beyond = (local[:, 0] > self._gauge_x_local).astype(float)
+        for row, origin, w in ((0, self.mass_properties["rod"].com_m, np.ones(k)),
+                               (5, self.distal_mass.com_m, beyond)):
+            lx = (local[:, 0] - origin[0]) * w
+            ly = (local[:, 1] - origin[1]) * w
+            a[row, :k] = w
+            a[row + 1, k : 2 * k] = w
+            a[row + 2, :k], a[row + 2, k : 2 * k] = -ly, lx
+            a[row + 3, :k], a[row + 3, k : 2 * k] = lx, ly
+            a[row + 4, 2 * k :] = w
+        return a
+
+    def _hold(self, name: str, local: np.ndarray, forces: np.ndarray,
+              moments: np.ndarray) -> None:
+        """Hold a validated load under ``name`` and update the resultants."""
+        self._loads[name] = (local, forces, moments)
+        cached = self._reductions.get(name)
+        if cached is None or not np.array_equal(cached[0], local):
+            cached = (local.copy(), self._reduction(local))
+            self._reductions[name] = cached
+        fm = np.concatenate((forces[:, 0], forces[:, 1], moments))
+        self._load_res[name] = cached[1] @ fm
         self._flatten_loads()
 
     def _flatten_loads(self) -> None:
         """Reduce the held loads to resultants for the rod and the part beyond the gauge."""
-        held = list(self._loads.values())
-        if held:
-            local = np.concatenate([x[0] for x in held])
-            forces = np.concatenate([x[1] for x in held])
-            moments = np.concatenate([x[2] for x in held])
-        else:
-            local, forces, moments = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-        self._res_rod = _Resultant.of(local, forces, moments, self.mass_properties["rod"].com_m)
-        beyond = local[:, 0] > self._gauge_x_local
-        self._res_distal = _Resultant.of(
-            local[beyond], forces[beyond], moments[beyond], self.distal_mass.com_m
-        )
+        tot = np.zeros(10)
+        for v in self._load_res.values():
+            tot += v
+        self._res_rod = _Resultant(*(float(x) for x in tot[:5]))
+        self._res_distal = _Resultant(*(float(x) for x in tot[5:]))
 
     def _world_to_rod(self, p: np.ndarray) -> np.ndarray:
         b = self.rod

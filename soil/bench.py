@@ -137,7 +137,7 @@ def profile_split(bed, duration_s: float) -> dict:
 
     def refresh():
         refresh_active(n, Q, sim.pair_ij, sim.nbr, sim.mark, sim.bond_ij, sim.bond_st,
-                       sim.act_p, sim.act_pair, sim.act_bond, cnt)
+                       sim.brows, sim.act_p, sim.act_pair, sim.act_bond, cnt)
 
     nstep = int(round(duration_s / STEP_S))
     for k in range(nstep):

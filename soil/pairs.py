@@ -313,19 +313,50 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
     return delta
 
 
+def bond_rows(n: int, bond_ij: np.ndarray) -> np.ndarray:
+    """Static index of the bonds by particle, for :func:`active_lists`: one int64 array
+    holding ``start`` (n + 1; the bonds whose first member is i are ``start[i]`` to
+    ``start[i + 1]``, which needs ``bond_ij`` sorted by its first column), ``rstart``
+    (n + 1) and ``rev`` (B; the bonds whose second member is i are
+    ``rev[rstart[i]:rstart[i + 1]]``).
+
+    Raises:
+        ValueError: if ``bond_ij`` is not sorted by its first column.
+    """
+    ij = np.asarray(bond_ij, dtype=np.int64).reshape(-1, 2)
+    if ij.shape[0] and np.any(np.diff(ij[:, 0]) < 0):
+        raise ValueError("bond_ij must be sorted by its first column (soil.bed.bond_pairs)")
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(start, ij[:, 0] + 1, 1)
+    rstart = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(rstart, ij[:, 1] + 1, 1)
+    rev = np.argsort(ij[:, 1], kind="stable").astype(np.int64)
+    return np.concatenate([np.cumsum(start), np.cumsum(rstart), rev])
+
+
 @njit_serial
-def active_pairs(n, Q, pair_ij, nbr, act_p, nact_p, act_pair, mark) -> int:
-    """Slots of the pairs with at least one awake member and no retired one, in ascending
-    (lexicographic) order; returns their number. Only the rows of the awake particles and
-    of their partners below them are visited. ``mark`` is an int64 scratch of n entries, all
-    zero on entry and on return."""
+def active_lists(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, nact_p, act_pair,
+                 act_bond, intact) -> tuple[int, int]:
+    """Slots of the pairs and indices of the bonds in state ``intact`` with at least one
+    awake member and no retired one, each list in ascending order; returns their numbers.
+
+    Only the rows of the awake particles and of their pair and bond partners below them
+    are visited (ascending slot order is lexicographic pair order; bonds come by first
+    member, which is ascending bond order for bonds sorted by it, see :func:`bond_rows`).
+    ``mark`` is an int64 scratch of n entries, all zero on entry and on return.
+    """
     d = pair_ij.shape[0] // n
+    r0 = n + 1
+    rv = 2 * n + 2
     for k in range(nact_p):
         i = act_p[k]
         mark[i] = 1
         for r in range(nbr[i, REVLEN]):
             mark[nbr[i, REV0 + r]] = 1
-    k = 0
+        for t in range(brows[r0 + i], brows[r0 + i + 1]):
+            mark[bond_ij[brows[rv + t], 0]] = 1
+    kp = 0
+    kb = 0
     for a in range(n):
         if mark[a] == 0:
             continue
@@ -338,9 +369,14 @@ def active_pairs(n, Q, pair_ij, nbr, act_p, nact_p, act_pair, mark) -> int:
             p = base + c
             qb = Q[pair_ij[p, 1], AWAKE]
             if (qa > 0 or qb > 0) and qb >= 0:
-                act_pair[k] = p
-                k += 1
-    return k
+                act_pair[kp] = p
+                kp += 1
+        for b in range(brows[a], brows[a + 1]):
+            qb = Q[bond_ij[b, 1], AWAKE]
+            if bond_st[b] == intact and (qa > 0 or qb > 0) and qb >= 0:
+                act_bond[kb] = b
+                kb += 1
+    return kp, kb
 
 
 @njit_serial

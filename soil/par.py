@@ -187,7 +187,7 @@ def _sum_walls_kick(P, wall_h, act_p, nact, prm, dt, ldamp, buf, nch):
 
 @njit_serial
 def advance_kernel_par(
-    nsub, dt, P, Q, pair_ij, pair_h, nbr, mark, bond_ij, bond_p, bond_f, bond_st,
+    nsub, dt, P, Q, pair_ij, pair_h, nbr, mark, bond_ij, bond_p, bond_f, bond_st, brows,
     seg, seg_i, tool_q, segw, th_t, th_r, wall_h, side, seg_load, act_p, act_pair, act_bond,
     cell_start, cell_list, cell_idx, dmin, prm, cnt, buf,
 ):
@@ -205,8 +205,8 @@ def advance_kernel_par(
     every = max(int(prm[P_SLEEP_EVERY]), 1)
     side_on = side.shape[0] > 0
     if cnt[C_REFRESH] != 0:
-        refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair, act_bond,
-                       cnt)
+        refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, act_pair,
+                       act_bond, cnt)
     for k in range(nsub):
         n_far = _kick_drift_reset(P, Q, act_p, cnt[C_NACT_P], dt, half_skin2, gx, gy, buf, nch)
         if n_far > 0:
@@ -216,7 +216,7 @@ def advance_kernel_par(
         if cnt[C_REFRESH] != 0:
             # the awake set only changes at the end of a substep, so the forces just reset
             # belong to the same particles
-            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair,
+            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, act_pair,
                            act_bond, cnt)
         place_tools(seg, seg_i, tool_q, (k + 1) * dt, segw)
         nbrk = _pairs_bonds(P, Q, pair_ij, pair_h, act_pair, cnt[C_NACT_PAIR], bond_ij, bond_p,
@@ -237,7 +237,7 @@ def advance_kernel_par(
             sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, segw,
                          prm, cell_start, cell_list, dmin, cnt)
         if cnt[C_REFRESH] != 0:
-            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair,
+            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, act_pair,
                            act_bond, cnt)
     return 0
 

@@ -12,11 +12,11 @@ from . import _jit
 from . import layout as L
 from ._jit import set_threads
 from .grid import grid_params
-from .pairs import REV_SLOTS, ROW_SLOTS, flat_pairs, load_rows
+from .pairs import REV_SLOTS, ROW_SLOTS, bond_rows, flat_pairs, load_rows
 from .params import BOND_FRACTION, RAYLEIGH_FRACTION, SoilParams
 from .stability import BondNetwork
 from .step import advance_kernel, rebuild, refresh_active
-from .tools import Loads, Tool, pack_tools
+from .tools import Loads, Tool, pack_tools, reduce_loads
 
 __all__ = ["SideRestraint", "SoilSim", "variation_field"]
 
@@ -277,11 +277,18 @@ class SoilSim:
         self.bond_f = np.zeros((nb, L.NBF))
         self.bond_f[:, L.BF_S] = bed.bond_shear_N if nb else 0.0
         self.bond_st = np.zeros(nb, dtype=np.int64)
+        self.brows = bond_rows(n, bij)
 
         # -- tools
         seg, seg_i, seg_scale, owners, mids = pack_tools(self.tools, p.slab_thickness_m)
         self.seg, self.seg_i = seg, seg_i
-        self.seg_scale, self._owners, self._mid_local = seg_scale, owners, mids
+        self.seg_scale, self._mid_local = seg_scale, mids
+        # (tool, position in the tool) of each segment, for reduce_loads
+        self._seg_owner = np.zeros((seg.shape[0], 2), dtype=np.int64)
+        for t, idx in enumerate(owners):
+            self._seg_owner[idx, 0] = t
+            self._seg_owner[idx, 1] = np.arange(len(idx))
+        self._nseg_max = max((len(o) for o in owners), default=0)
         ns = seg.shape[0]
         self.tool_q = np.zeros((len(self.tools), 6))
         self.segw = np.zeros((ns, L.NSW))
@@ -357,7 +364,7 @@ class SoilSim:
                 self.pair_h, self.nbr, self.cnt)
         self._check_error()
         refresh_active(n, Q, self.pair_ij, self.nbr, self.mark, self.bond_ij, self.bond_st,
-                       self.act_p, self.act_pair, self.act_bond, self.cnt)
+                       self.brows, self.act_p, self.act_pair, self.act_bond, self.cnt)
         self._initial = self.copy_state()
 
     # ------------------------------------------------------------------ variation
@@ -535,10 +542,10 @@ class SoilSim:
         self.seg_load[:] = 0.0
         args = (
             nsub, dt, self.P, self.Q, self.pair_ij, self.pair_h, self.nbr, self.mark,
-            self.bond_ij, self.bond_p, self.bond_f, self.bond_st, self.seg, self.seg_i,
-            self.tool_q, self.segw, self.th_t, self.th_r, self.wall_h, self.side, self.seg_load,
-            self.act_p, self.act_pair, self.act_bond, self.cell_start, self.cell_list,
-            self.cell_idx, self.dmin, self.prm, self.cnt,
+            self.bond_ij, self.bond_p, self.bond_f, self.bond_st, self.brows, self.seg,
+            self.seg_i, self.tool_q, self.segw, self.th_t, self.th_r, self.wall_h, self.side,
+            self.seg_load, self.act_p, self.act_pair, self.act_bond, self.cell_start,
+            self.cell_list, self.cell_idx, self.dmin, self.prm, self.cnt,
         )
         # (numba.get_num_threads costs ~9 us a call: only asked when threads are wanted)
         nth = 1
@@ -559,23 +566,12 @@ class SoilSim:
 
     def _loads(self, q: np.ndarray, duration_s: float, nsub: int) -> Loads:
         nt = len(self.tools)
-        nmax = max((len(o) for o in self._owners), default=0)
-        force = np.zeros((nt, nmax, 2))
-        moment = np.zeros((nt, nmax))
+        force = np.zeros((nt, self._nseg_max, 2))
+        moment = np.zeros((nt, self._nseg_max))
         tot_f = np.zeros((nt, 2))
         tot_m = np.zeros(nt)
-        avg = self.seg_load / nsub * self.seg_scale[:, None]
-        for t, idx in enumerate(self._owners):
-            k = len(idx)
-            force[t, :k] = avg[idx, :2]
-            moment[t, :k] = avg[idx, 2]
-            th = q[t, 2] + q[t, 5] * duration_s
-            c, s = math.cos(th), math.sin(th)
-            ml = self._mid_local[idx]
-            rx = c * ml[:, 0] - s * ml[:, 1]
-            ry = s * ml[:, 0] + c * ml[:, 1]
-            tot_f[t] = avg[idx, :2].sum(axis=0)
-            tot_m[t] = (avg[idx, 2] + rx * avg[idx, 1] - ry * avg[idx, 0]).sum()
+        reduce_loads(self.seg_load, float(nsub), self.seg_scale, self._seg_owner,
+                     self._mid_local, q, float(duration_s), force, moment, tot_f, tot_m)
         return Loads(force, moment, tot_f, tot_m, float(duration_s), int(nsub))
 
     # ------------------------------------------------------------------ state

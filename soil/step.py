@@ -155,33 +155,28 @@ from .layout import (
     X,
     Y,
 )
-from .pairs import active_pairs, update_pairs
+from .pairs import active_lists, update_pairs
 
 
 # --------------------------------------------------------------------------- activity
 @njit_serial
-def refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair, act_bond,
-                   cnt):
+def refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, act_pair,
+                   act_bond, cnt):
     """Lists of awake particles, pairs and intact bonds with at least one awake member and
     no retired one (``Q[:, AWAKE]``: 1 awake, 0 asleep, -1 retired for good, see
-    :func:`sleep_update`; a retired particle exerts and feels no force). The pairs come in
-    lexicographic order from the rows of the awake particles and their partners
-    (:func:`soil.pairs.active_pairs`)."""
+    :func:`sleep_update`; a retired particle exerts and feels no force). Pairs and bonds
+    come in ascending order from the rows of the awake particles and their partners
+    (:func:`soil.pairs.active_lists`)."""
     k = 0
     for i in range(n):
         if Q[i, AWAKE] > 0:
             act_p[k] = i
             k += 1
     cnt[C_NACT_P] = k
-    cnt[C_NACT_PAIR] = active_pairs(n, Q, pair_ij, nbr, act_p, k, act_pair, mark)
-    k = 0
-    for b in range(bond_ij.shape[0]):
-        qi = Q[bond_ij[b, 0], AWAKE]
-        qj = Q[bond_ij[b, 1], AWAKE]
-        if bond_st[b] == BOND_INTACT and (qi > 0 or qj > 0) and qi >= 0 and qj >= 0:
-            act_bond[k] = b
-            k += 1
-    cnt[C_NACT_BOND] = k
+    kp, kb = active_lists(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, k,
+                          act_pair, act_bond, BOND_INTACT)
+    cnt[C_NACT_PAIR] = kp
+    cnt[C_NACT_BOND] = kb
     cnt[C_REFRESH] = 0
 
 
@@ -768,7 +763,7 @@ def sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, se
 # --------------------------------------------------------------------------- driver
 @njit_serial
 def advance_kernel(
-    nsub, dt, P, Q, pair_ij, pair_h, nbr, mark, bond_ij, bond_p, bond_f, bond_st,
+    nsub, dt, P, Q, pair_ij, pair_h, nbr, mark, bond_ij, bond_p, bond_f, bond_st, brows,
     seg, seg_i, tool_q, segw, th_t, th_r, wall_h, side, seg_load, act_p, act_pair, act_bond,
     cell_start, cell_list, cell_idx, dmin, prm, cnt,
 ):
@@ -787,15 +782,15 @@ def advance_kernel(
     every = max(int(prm[P_SLEEP_EVERY]), 1)
     side_on = side.shape[0] > 0
     if cnt[C_REFRESH] != 0:
-        refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair, act_bond,
-                       cnt)
+        refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, act_pair,
+                       act_bond, cnt)
     for k in range(nsub):
         if kick_drift(P, Q, act_p, cnt[C_NACT_P], dt, half_skin2):
             if not rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
                            cnt):
                 return cnt[C_ERR]
         if cnt[C_REFRESH] != 0:
-            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair,
+            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, act_pair,
                            act_bond, cnt)
         place_tools(seg, seg_i, tool_q, (k + 1) * dt, segw)
         zero_forces(P, act_p, cnt[C_NACT_P], gx, gy)
@@ -814,6 +809,6 @@ def advance_kernel(
             sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, segw,
                          prm, cell_start, cell_list, dmin, cnt)
         if cnt[C_REFRESH] != 0:
-            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, act_p, act_pair,
+            refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, act_pair,
                            act_bond, cnt)
     return 0

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
+from ._jit import njit_serial
 from .layout import NSF, NSI, S_AX, S_AY, S_BX, S_BY, S_HALF, S_PRED, S_TOOL
 
 
@@ -107,3 +109,35 @@ def pack_tools(tools: list[Tool], slab_m: float):
     seg = np.array(rows, dtype=np.float64).reshape(-1, NSF)
     seg_i = np.array(irows, dtype=np.int64).reshape(-1, NSI)
     return seg, seg_i, np.array(scale, dtype=np.float64), owners, np.array(mids).reshape(-1, 2)
+
+
+@njit_serial
+def reduce_loads(seg_load, nsub, seg_scale, seg_owner, mid_local, q, duration_s, force,
+                 moment, tot_f, tot_m) -> None:
+    """The :class:`Loads` of an interval from the per-segment sums of its substeps.
+
+    ``seg_load`` (S, 3) summed slab force (x, y) and moment over ``nsub`` substeps;
+    ``seg_scale`` (S,) real width / slab; ``seg_owner`` (S, 2) tool and position in the
+    tool; ``mid_local`` (S, 2) segment midpoints in the tool frame; ``q`` (T, 6) pose and
+    velocity at the start. Fills ``force`` (T, K, 2), ``moment`` (T, K), ``tot_f`` (T, 2)
+    and ``tot_m`` (T,) (moments about the tool origin at the end pose), which must be
+    zero on entry.
+    """
+    for s in range(seg_load.shape[0]):
+        t = seg_owner[s, 0]
+        k = seg_owner[s, 1]
+        w = seg_scale[s] / nsub
+        fx = seg_load[s, 0] * w
+        fy = seg_load[s, 1] * w
+        m = seg_load[s, 2] * w
+        force[t, k, 0] = fx
+        force[t, k, 1] = fy
+        moment[t, k] = m
+        th = q[t, 2] + q[t, 5] * duration_s
+        c = math.cos(th)
+        sn = math.sin(th)
+        rx = c * mid_local[s, 0] - sn * mid_local[s, 1]
+        ry = sn * mid_local[s, 0] + c * mid_local[s, 1]
+        tot_f[t, 0] += fx
+        tot_f[t, 1] += fy
+        tot_m[t] += m + rx * fy - ry * fx
