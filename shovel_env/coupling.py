@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -293,7 +294,7 @@ class DemBackend(_Backend):
         steps: TimeSteps,
         bin_length_m: float,
         drive: DriveResponse,
-        soil_params: str = DEFAULT_SOIL_PARAMS,
+        soil_params: str | Any = DEFAULT_SOIL_PARAMS,
         bin_depth_m: float = 0.2,
         bed_seed: int = 0,
         soil_threads: int | None = 1,
@@ -304,7 +305,13 @@ class DemBackend(_Backend):
         import soil  # the DEM is only needed by this backend
 
         super().__init__(linkage_kwargs, steps, bin_length_m, drive)
-        self.params = soil.get_params(soil_params)
+        if isinstance(soil_params, soil.SoilParams):
+            self.params = soil_params
+        elif isinstance(soil_params, str):
+            self.params = soil.get_params(soil_params)
+        else:
+            raise ValueError(f"soil_params={soil_params!r} must be a parameter set name "
+                             f"({', '.join(soil.param_set_names())}) or a soil.SoilParams")
         self.bed = soil.build_bed(
             self.params, length_m=bin_length_m, depth_m=bin_depth_m, seed=bed_seed
         )

@@ -123,7 +123,9 @@ class ShovelSoilEnv(gym.Env):
     (100), ``backend`` (``"dem"`` or ``"regression"``), ``forward_speed_range_mps``
     ((0.1, 0.45)), ``shaft_speed_range_rpm`` ((65, 165)), ``soil_params``
     (``"paper_table3"``, the paper's EDEM set; ``"sandy_clay_loam"`` is the set calibrated on
-    the direct shear, too brittle for cutting: docs/soil.md), ``soil_variation`` (0.15: the
+    the direct shear, too brittle for cutting: docs/soil.md; or a :class:`soil.SoilParams`,
+    e.g. ``soil.get_params("paper_table3", radius_m=0.005, bonding_radius_m=0.00535)``),
+    ``soil_variation`` (0.15: the
     standard deviation of ln(scale) of a smooth random field scaling bond strength and
     stiffness along the bin, drawn from the reset seed; 0 is the paper's uniform bin),
     ``bin_length_m`` (3.5), ``bed_seed`` (0: which cached bed template),
@@ -149,7 +151,7 @@ class ShovelSoilEnv(gym.Env):
         backend: str = "dem",
         forward_speed_range_mps: tuple[float, float] = MACHINE_FORWARD_MPS,
         shaft_speed_range_rpm: tuple[float, float] = MACHINE_SHAFT_RPM,
-        soil_params: str = DEFAULT_SOIL_PARAMS,
+        soil_params: str | Any = DEFAULT_SOIL_PARAMS,
         soil_variation: float = 0.15,
         bin_length_m: float = 3.5,
         bed_seed: int = 0,

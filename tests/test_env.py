@@ -445,11 +445,26 @@ def test_bin_start_is_a_free_face() -> None:
     "kw, name",
     [(dict(side_restraint="yes"), "side_restraint"), (dict(end_wall=1), "end_wall"),
      (dict(side_restraint={"strip_width_m": -1.0}), "strip_width_m"),
-     (dict(dem_dt_s="fast"), "dem_dt_s"), (dict(dem_dt_s=-1e-4), "dem_dt_s")],
+     (dict(dem_dt_s="fast"), "dem_dt_s"), (dict(dem_dt_s=-1e-4), "dem_dt_s"),
+     (dict(soil_params=3), "soil_params"), (dict(soil_params="loam"), "name")],
 )
 def test_bad_soil_options_are_refused(kw, name) -> None:
     with pytest.raises(ValueError, match=name):
         gym.make("ShovelSoil-v0", **SHORT_DEM, **kw)
+
+
+def test_soil_params_can_be_a_parameter_set() -> None:
+    """A soil.SoilParams instance is used as given (here a finer bed of 5 mm particles)."""
+    import soil
+
+    p = soil.get_params("paper_table3", radius_m=0.005, bonding_radius_m=0.00535)
+    env = gym.make("ShovelSoil-v0", **SHORT_DEM, soil_params=p)
+    env.reset(seed=0)
+    r = env.unwrapped.sim.sim.radii_m
+    assert abs(r.mean() - 0.005) < 0.0005  # spread 0.1 around the mean radius
+    default = gym.make("ShovelSoil-v0", **SHORT_DEM)
+    default.reset(seed=0)
+    assert env.unwrapped.sim.sim.n_particles > 2 * default.unwrapped.sim.sim.n_particles
 
 
 def test_end_wall_can_be_forced() -> None:

@@ -166,3 +166,51 @@ def test_retired_particles_are_in_no_pair():
     got, _ = _flat(n, pair_ij, pair_h, nbr)
     np.testing.assert_array_equal(got, ref)
     assert d == len(ref) - len(old)
+
+
+def test_active_lists_equal_a_filter_of_every_pair_and_bond():
+    """The activity lists built from the rows of the awake particles are exactly the pairs
+    and intact bonds with an awake member and no retired one, in ascending order (the order
+    of the force sums), as a scan of every pair and bond gives them."""
+    from soil import layout as L
+    from soil.grid import bin_particles, build_pairs
+    from soil.pairs import active_lists, bond_rows
+
+    rng = np.random.default_rng(7)
+    n = 400
+    pos, rad, skin, P, Q, prm, (cell_start, cell_list, cell_idx) = _kernel_grid(rng, n, 0.5)
+    P[:, L.M] = 1.0
+    bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
+    cap = 16 * n
+    flat_ij, flat_h = np.zeros((cap, 2), np.int64), np.zeros((cap, 2))
+    k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, np.zeros((1, 2), np.int64),
+                    np.zeros((1, 2)), 0, flat_ij, flat_h)
+    ij = flat_ij[:k].copy()
+    pair_ij, _, nbr = _table_from(n, ij, flat_h[:k], P, prm)
+    bonds = ij[rng.random(k) < 0.6]  # a bond network on a subset of the contacts
+    bond_st = (rng.random(len(bonds)) < 0.2).astype(np.int64)  # some broken (status 1)
+    awake = rng.choice([1, 0, -1], size=n, p=[0.2, 0.75, 0.05])
+    Q[:, L.AWAKE] = awake
+    act_p = np.flatnonzero(awake > 0).astype(np.int64)
+    act_pair = np.zeros(cap, np.int64)
+    act_bond = np.zeros(len(bonds), np.int64)
+    mark = np.zeros(n, np.int64)
+    kp, kb = active_lists(n, Q, pair_ij, nbr, mark, bonds, bond_st, bond_rows(n, bonds), act_p,
+                          len(act_p), act_pair, act_bond, 0)
+    assert not mark.any()  # the scratch is left zeroed
+
+    def live(pairs):
+        a, b = awake[pairs[:, 0]], awake[pairs[:, 1]]
+        return ((a > 0) | (b > 0)) & (a >= 0) & (b >= 0)
+
+    got = pair_ij[act_pair[:kp]]
+    np.testing.assert_array_equal(got, ij[live(ij)])
+    np.testing.assert_array_equal(act_bond[:kb], np.flatnonzero(live(bonds) & (bond_st == 0)))
+    assert kp > 50 and kb > 20  # the case is not trivial
+
+
+def test_bond_rows_rejects_unsorted_bonds():
+    from soil.pairs import bond_rows
+
+    with pytest.raises(ValueError, match="bond_ij must be sorted"):
+        bond_rows(4, np.array([[2, 3], [0, 1]]))
