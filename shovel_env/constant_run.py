@@ -61,6 +61,7 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
             "shaft_rpm": shaft_rpm,
             "seed": seed,
             "soil_params": u.sim.params.name,
+            "radius_mm": u.sim.params.radius_m * 1e3,
             "side_restraint": None if side is None else {
                 k: getattr(side, k) for k in side.__dataclass_fields__},
             "bin_length_m": u.sim.bin_length_m,
@@ -93,12 +94,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shaft", type=float, default=140.0, help="shaft speed, r/min")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--env-kwargs", nargs="*", default=None)
+    ap.add_argument("--radius-mm", type=float, default=None,
+                    help="mean particle radius (mm) of the soil set, bonding radius scaled "
+                         "with it (a resolution study; default: the set's own)")
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = ap.parse_args(argv)
     try:
         kw = parse_kv(args.env_kwargs)
     except ValueError as exc:
         ap.error(str(exc))
+    if args.radius_mm is not None:
+        import soil
+        from shovel_env.coupling import DEFAULT_SOIL_PARAMS
+
+        p = soil.get_params(kw.get("soil_params", DEFAULT_SOIL_PARAMS))
+        r = args.radius_mm * 1e-3
+        kw["soil_params"] = p.replace(radius_m=r, bonding_radius_m=p.bonding_radius_m * r /
+                                      p.radius_m)
     print_results(run(args.forward, args.shaft, args.seed, kw), args.json)
     return 0
 

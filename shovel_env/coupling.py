@@ -301,8 +301,18 @@ class DemBackend(_Backend):
         side_restraint: bool | dict = True,
         end_wall: bool | None = None,
         dem_dt_s: float | str | None = None,
+        loose_displacement_m: float | None = None,
     ) -> None:
         import soil  # the DEM is only needed by this backend
+
+        if loose_displacement_m is not None and not (
+                isinstance(loose_displacement_m, (int, float))
+                and math.isfinite(loose_displacement_m) and 0 < loose_displacement_m <= 0.1):
+            raise ValueError(f"loose_displacement_m = {loose_displacement_m!r} must be None "
+                             "(one particle radius) or in (0, 0.1] m")
+        #: Displacement from its bed position at which a particle counts as loosened (m);
+        #: None: LOOSE_DISPLACEMENT_RADII of its own radius.
+        self.loose_displacement_m = loose_displacement_m
 
         super().__init__(linkage_kwargs, steps, bin_length_m, drive)
         if isinstance(soil_params, soil.SoilParams):
@@ -426,7 +436,9 @@ class DemBackend(_Backend):
         """Deepest loosened particle bottom per column (columns not yet final only)."""
         sim = self.sim
         xy = sim.positions_m
-        moved = np.hypot(*(xy - self.bed_xy).T) > LOOSE_DISPLACEMENT_RADII * self.bed_r
+        lim = (LOOSE_DISPLACEMENT_RADII * self.bed_r if self.loose_displacement_m is None
+               else self.loose_displacement_m)
+        moved = np.hypot(*(xy - self.bed_xy).T) > lim
         loose = moved | (sim.bond_damage >= LOOSE_BOND_DAMAGE)
         if not loose.any():
             return

@@ -134,6 +134,8 @@ class ShovelSoilEnv(gym.Env):
     (None: a wall at the bin's end only without the side restraint; True/False forces it),
     ``dem_dt_s`` (None: the soil's a priori step; ``"stable"``: each bed's stability limit,
     1.5x larger, faster, with larger collision errors, docs/soil.md "Time step"; or seconds),
+    ``loose_displacement_m`` (None: a particle counts as tilled once it has moved one radius
+    from its bed position or lost half its bonds; a number: that displacement in m),
     ``control_dt_s`` (0.1), ``multibody_dt_s`` (0.001), ``render_mode`` (None,
     ``"rgb_array"`` or ``"human"``).
 
@@ -158,6 +160,7 @@ class ShovelSoilEnv(gym.Env):
         side_restraint: bool | dict = True,
         end_wall: bool | None = None,
         dem_dt_s: float | str | None = None,
+        loose_displacement_m: float | None = None,
         control_dt_s: float = 0.1,
         multibody_dt_s: float = 1e-3,
         render_mode: str | None = None,
@@ -204,6 +207,7 @@ class ShovelSoilEnv(gym.Env):
                 side_restraint=side_restraint,
                 end_wall=end_wall,
                 dem_dt_s=dem_dt_s,
+                loose_displacement_m=loose_displacement_m,
             )
         else:
             self.sim = RegressionBackend(linkage_kwargs, self.steps, bin_length_m, drive)

@@ -27,3 +27,26 @@ def test_constant_run_reports_a_tilled_short_bin(capsys):
 def test_constant_run_refuses_a_malformed_env_kwarg():
     with pytest.raises(SystemExit):
         constant_run.main(["--env-kwargs", "bin_length_m"])
+
+
+def test_constant_run_scales_the_particles_and_the_loosening_threshold(capsys):
+    """--radius-mm builds the bed of the set with that mean radius; a loosening threshold
+    larger than any displacement but a bonds-lost criterion leaves the depth no deeper than
+    the default threshold (one radius) gives on the same run."""
+    args = ["--json", "--radius-mm", "6", "--env-kwargs", "bin_length_m=1.0"]
+    constant_run.main(args)
+    base = json.loads(capsys.readouterr().out)
+    assert base["radius_mm"] == pytest.approx(6.0)
+    constant_run.main(args + ["loose_displacement_m=0.05"])
+    strict = json.loads(capsys.readouterr().out)
+    assert strict["depth_mean_mm"] <= base["depth_mean_mm"]
+    assert strict["bonds_broken"] == base["bonds_broken"]  # a measure only: same physics
+
+
+def test_bad_loosening_threshold_is_refused():
+    import gymnasium as gym
+
+    import shovel_env  # noqa: F401
+
+    with pytest.raises(ValueError, match="loose_displacement_m"):
+        gym.make("ShovelSoil-v0", bin_length_m=1.0, loose_displacement_m=-1.0)
