@@ -61,9 +61,12 @@ from .layout import (
 #: Columns of the ``nbr`` table: row length, reverse-index length, first reverse entry.
 ROWLEN, REVLEN, REV0 = 0, 1, 2
 #: Slots per particle row (pairs (i, j > i)) and per reverse index (pairs (a < i, i)).
-#: Within r_i + r_j + skin (skin 1.25 r) a disk has 6-8 neighbours in a dense packing; the
-#: settled beds reach at most 7 in a row (checked at construction, an overflow is an error).
-ROW_SLOTS = 16
+#: Within r_i + r_j + skin (skin 1.25 r) a disk has 6-8 neighbours in a dense packing: the
+#: settled beds hold at most 5 pairs in a row, a whole env episode at most 7 in a row and 8
+#: in a reverse index (measured); an overflow is an error, never a lost pair. The row count
+#: sets how sparse the table is in memory: 12 instead of 16 slots made the all-awake bench
+#: cut 5 % and the sleeping one 12 % faster (same results: slot order is pair order).
+ROW_SLOTS = 12
 REV_SLOTS = 16
 
 

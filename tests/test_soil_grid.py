@@ -48,14 +48,15 @@ def _kernel_grid(rng, n: int, length: float):
     return pos, rad, skin, P, Q, prm, cells
 
 
-def _table_from(n, ij, h, P, prm):
-    """A pair table (soil.pairs) loaded from a lexicographic list with histories h."""
+def _table_from(n, ij, h, P, prm, slots=32):
+    """A pair table (soil.pairs) loaded from a lexicographic list with histories h, with
+    ``slots`` per row and reverse index (the random clouds here are far denser than a bed)."""
     from soil import layout as L
-    from soil.pairs import REV_SLOTS, ROW_SLOTS, load_rows
+    from soil.pairs import load_rows
 
-    pair_ij = np.zeros((ROW_SLOTS * n, 2), np.int64)
-    pair_h = np.zeros((ROW_SLOTS * n, L.NPH))
-    nbr = np.zeros((n, 2 + REV_SLOTS), np.int64)
+    pair_ij = np.zeros((slots * n, 2), np.int64)
+    pair_h = np.zeros((slots * n, L.NPH))
+    nbr = np.zeros((n, 2 + slots), np.int64)
     assert load_rows(P, prm, n, ij, h, len(ij), pair_ij, pair_h, nbr)
     return pair_ij, pair_h, nbr
 
@@ -70,7 +71,7 @@ def _flat(n, pair_ij, pair_h, nbr):
     return ij[:k], h[:k]
 
 
-ROW_CAP = 16
+ROW_CAP = 32
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -214,3 +215,31 @@ def test_bond_rows_rejects_unsorted_bonds():
 
     with pytest.raises(ValueError, match="bond_ij must be sorted"):
         bond_rows(4, np.array([[2, 3], [0, 1]]))
+
+
+def test_a_full_pair_row_is_an_error_not_a_lost_pair():
+    """A row or reverse index that cannot hold a particle's pairs is reported (load_rows
+    False, update_pairs the capacity code), never silently truncated."""
+    from soil import layout as L
+    from soil.grid import bin_particles, build_pairs
+    from soil.pairs import load_rows, update_pairs
+
+    rng = np.random.default_rng(11)
+    n = 300
+    pos, rad, skin, P, Q, prm, (cell_start, cell_list, cell_idx) = _kernel_grid(rng, n, 0.3)
+    P[:, L.M] = 1.0
+    bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
+    cap = 32 * n
+    flat_ij, flat_h = np.zeros((cap, 2), np.int64), np.zeros((cap, 2))
+    k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, np.zeros((1, 2), np.int64),
+                    np.zeros((1, 2)), 0, flat_ij, flat_h)
+    rows = np.bincount(flat_ij[:k, 0], minlength=n)
+    small = int(rows.max()) - 1  # one slot short for the fullest row
+    pair_ij = np.zeros((small * n, 2), np.int64)
+    pair_h = np.zeros((small * n, L.NPH))
+    nbr = np.zeros((n, 2 + 64), np.int64)
+    assert not load_rows(P, prm, n, flat_ij, flat_h, k, pair_ij, pair_h, nbr)
+    nbr[:] = 0  # an empty table: the update must find every pair and overflow
+    Q[:, L.MOVED] = 1
+    d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr)
+    assert d == -(1 << 40)
