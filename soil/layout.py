@@ -103,8 +103,12 @@ NPRM = 35
     C_NSLEEP,
     C_BREAK_SIDE,
     C_RETIRED,
-) = range(15)
-NCNT = 15
+    C_MAXROW,
+    C_MAXREV,
+) = range(17)
+NCNT = 17
+# C_MAXROW, C_MAXREV: the longest pair-table row and reverse index written so far
+# (soil.pairs.update_pairs; SoilSim grows the table before they can overflow)
 
 # side-restraint floats per particle (SoilSim.side; see soil.step.side_forces): anchor
 # position, spring stiffness (N/m), dashpot (N s/m), failure displacement (m), 1 = intact

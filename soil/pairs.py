@@ -35,6 +35,8 @@ from ._jit import njit_serial
 from .grid import MAX_CANDIDATES
 from .layout import (
     AWAKE,
+    C_MAXREV,
+    C_MAXROW,
     MOVED,
     NPH,
     P_AL_SS,
@@ -176,13 +178,15 @@ def _row_remove(pair_ij, pair_h, nbr, a, j) -> None:
 
 
 @njit_serial
-def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr) -> int:
+def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+                 cnt) -> int:
     """Bring the table up to date with the current positions (see the module docstring).
 
     Needs the particles binned at these positions (:func:`soil.grid.bin_particles`). Clears
-    the ``MOVED`` flags. Returns the change in the number of pairs, or ``-(1 << 40)`` if a
-    row or reverse index is full, ``-(1 << 41)`` if a cell neighbourhood holds more than
-    MAX_CANDIDATES particles.
+    the ``MOVED`` flags and raises ``cnt[C_MAXROW]`` / ``cnt[C_MAXREV]`` to the longest row
+    and reverse index written. Returns the change in the number of pairs, or ``-(1 << 40)``
+    if a row or reverse index is full, ``-(1 << 41)`` if a cell neighbourhood holds more
+    than MAX_CANDIDATES particles.
     """
     nx = int(prm[P_GNX])
     ny = int(prm[P_GNY])
@@ -270,6 +274,8 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                     set_pair_constants(P, pair_h, p, i, j, prm)
                     if not _rev_add(nbr, j, i):
                         return -(1 << 40)
+                    if nbr[j, REVLEN] > cnt[C_MAXREV]:
+                        cnt[C_MAXREV] = nbr[j, REVLEN]
                     delta += 1
                 k += 1
             while o < nold:
@@ -277,6 +283,8 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                 delta -= 1
                 o += 1
             nbr[i, ROWLEN] = k
+            if k > cnt[C_MAXROW]:
+                cnt[C_MAXROW] = k
         # pairs with unmoved partners below i (moved ones below i were settled from their
         # own rows, which come first): a merge of the partners found below i with the
         # reverse index (both sorted) drops the pairs no longer found and adds the new ones
@@ -300,8 +308,12 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                             return -(1 << 40)
                         if not _rev_add(nbr, i, a):
                             return -(1 << 40)
+                        if nbr[a, ROWLEN] > cnt[C_MAXROW]:
+                            cnt[C_MAXROW] = nbr[a, ROWLEN]
                         delta += 1
                     t += 1
+                if nbr[i, REVLEN] > cnt[C_MAXREV]:
+                    cnt[C_MAXREV] = nbr[i, REVLEN]
                 if r == nrev:
                     break
                 if t < first and cand[t] == a_old:

@@ -12,7 +12,7 @@ from . import _jit
 from . import layout as L
 from ._jit import set_threads
 from .grid import grid_params
-from .pairs import REV_SLOTS, ROW_SLOTS, bond_rows, flat_pairs, load_rows
+from .pairs import REV_SLOTS, REVLEN, ROW_SLOTS, ROWLEN, bond_rows, flat_pairs, load_rows
 from .params import BOND_FRACTION, RAYLEIGH_FRACTION, SoilParams
 from .stability import BondNetwork
 from .step import advance_kernel, rebuild, refresh_active
@@ -36,6 +36,10 @@ RETIRE_MARGIN_M = 1.0
 #: Height of the neighbour grid above the soil surface (m); higher particles are clamped
 #: into the top cells (correct, only slower).
 GRID_HEADROOM_M = 1.0
+#: The pair table (soil.pairs) grows by this many slots per row and reverse index once one
+#: comes within PAIR_SLOTS_HEADROOM of its capacity.
+PAIR_SLOTS_GROWTH = 8
+PAIR_SLOTS_HEADROOM = 3
 #: Correlation length of the soil-variation random field along the bin (m).
 VARIATION_LENGTH_M = 0.25
 VARIATION_MODES = 32
@@ -355,6 +359,8 @@ class SoilSim:
         prm[L.P_RETIRE_X1] = bed.length_m + self.retire_margin_m
         self.prm = prm
         self.cnt = np.zeros(L.NCNT, dtype=np.int64)
+        #: How often the pair table has grown (see _grow_pairs_if_needed).
+        self.n_pair_table_growths = 0
         if not load_rows(self.P, prm, n, bed_ij, bed_h, bed_ij.shape[0], self.pair_ij,
                          self.pair_h, self.nbr):
             raise RuntimeError("pair table capacity exceeded by the bed's contact list")
@@ -363,6 +369,10 @@ class SoilSim:
         rebuild(self.P, Q, n, prm, self.cell_start, self.cell_list, self.cell_idx, self.pair_ij,
                 self.pair_h, self.nbr, self.cnt)
         self._check_error()
+        if n:
+            self.cnt[L.C_MAXROW] = self.nbr[:, ROWLEN].max()
+            self.cnt[L.C_MAXREV] = self.nbr[:, REVLEN].max()
+        self._grow_pairs_if_needed()
         refresh_active(n, Q, self.pair_ij, self.nbr, self.mark, self.bond_ij, self.bond_st,
                        self.brows, self.act_p, self.act_pair, self.act_bond, self.cnt)
         self._initial = self.copy_state()
@@ -562,7 +572,34 @@ class SoilSim:
         self.time_s += duration_s
         if err:
             self._check_error()
+        self._grow_pairs_if_needed()
         return self._loads(q, duration_s, nsub)
+
+    def _grow_pairs_if_needed(self) -> None:
+        """Give the pair table PAIR_SLOTS_GROWTH more slots per row and reverse index once a
+        row or reverse index has come within PAIR_SLOTS_HEADROOM of its capacity (a dense
+        pile, or finer particles than the defaults were sized for). Between two advance
+        calls, so only a pile that gains that many pairs within one call can overflow (an
+        error, never a lost pair). The pairs, histories and their order are unchanged, so
+        results are too."""
+        d = self.pair_ij.shape[0] // max(self.n, 1)
+        rv = self.nbr.shape[1] - 2
+        if (self.cnt[L.C_MAXROW] <= d - PAIR_SLOTS_HEADROOM
+                and self.cnt[L.C_MAXREV] <= rv - PAIR_SLOTS_HEADROOM):
+            return
+        ij, h = self.pairs()
+        n = self.n
+        d += PAIR_SLOTS_GROWTH
+        rv += PAIR_SLOTS_GROWTH
+        self.pair_ij = np.zeros((d * n, 2), dtype=np.int64)
+        self.pair_h = np.zeros((d * n, L.NPH))
+        self.nbr = np.zeros((n, 2 + rv), dtype=np.int64)
+        self.act_pair = np.zeros(d * n, dtype=np.int64)
+        if not load_rows(self.P, self.prm, n, ij, h, len(ij), self.pair_ij, self.pair_h,
+                         self.nbr):
+            raise RuntimeError("pair table capacity exceeded while growing it")
+        self.cnt[L.C_REFRESH] = 1  # slot numbers changed
+        self.n_pair_table_growths += 1
 
     def _loads(self, q: np.ndarray, duration_s: float, nsub: int) -> Loads:
         nt = len(self.tools)
@@ -586,9 +623,22 @@ class SoilSim:
         return st
 
     def restore_state(self, state: dict) -> None:
-        """Restore a state from :meth:`copy_state` (arrays copied in place)."""
+        """Restore a state from :meth:`copy_state` (arrays copied in place; a pair table
+        that has grown since the copy takes the copy's pairs in its larger layout)."""
+        grown = state["nbr"].shape != self.nbr.shape
         for k in self._STATE:
+            if grown and k in ("pair_ij", "pair_h", "nbr", "act_pair"):
+                continue
             getattr(self, k)[...] = state[k]
+        if grown:
+            k = int(state["cnt"][L.C_NPAIR])
+            ij = np.zeros((k, 2), dtype=np.int64)
+            h = np.zeros((k, L.NPH))
+            flat_pairs(self.n, state["pair_ij"], state["pair_h"], state["nbr"], ij, h)
+            if not load_rows(self.P, self.prm, self.n, ij, h, k, self.pair_ij, self.pair_h,
+                             self.nbr):
+                raise RuntimeError("pair table capacity exceeded while restoring a state")
+            self.cnt[L.C_REFRESH] = 1
         self.time_s = float(state["time_s"])
 
     def reset(self, variation: float | None = None,

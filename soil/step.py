@@ -186,7 +186,7 @@ def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
     (:func:`soil.pairs.update_pairs`; histories carried over). Returns False on error
     (``cnt[C_ERR]`` set)."""
     bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
-    d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr)
+    d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr, cnt)
     if d == -(1 << 41):
         cnt[C_ERR] = ERR_CELL_CROWDED
         return False

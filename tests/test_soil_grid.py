@@ -115,7 +115,8 @@ def test_pair_table_update_equals_full_search(seed):
         ref_ij_new, ref_h_new = full(ref_ij, ref_h)
         changed += not np.array_equal(ref_ij_new, ref_ij)
         Q[:, L.MOVED] = moved
-        d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr)
+        d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+                     np.zeros(L.NCNT, np.int64))
         assert not Q[:, L.MOVED].any()  # the flags are cleared
         got_ij, got_h = _flat(n, pair_ij, pair_h, nbr)
         np.testing.assert_array_equal(got_ij, ref_ij_new)
@@ -163,7 +164,8 @@ def test_retired_particles_are_in_no_pair():
     old = all_pairs_reference(pos, rad, skin)
     pair_ij, pair_h, nbr = _table_from(n, old, np.zeros((len(old), 2)), P, prm)
     Q[:, L.MOVED] = rng.random(n) < 0.3
-    d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr)
+    d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+                     np.zeros(L.NCNT, np.int64))
     got, _ = _flat(n, pair_ij, pair_h, nbr)
     np.testing.assert_array_equal(got, ref)
     assert d == len(ref) - len(old)
@@ -241,5 +243,47 @@ def test_a_full_pair_row_is_an_error_not_a_lost_pair():
     assert not load_rows(P, prm, n, flat_ij, flat_h, k, pair_ij, pair_h, nbr)
     nbr[:] = 0  # an empty table: the update must find every pair and overflow
     Q[:, L.MOVED] = 1
-    d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr)
+    d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+                     np.zeros(L.NCNT, np.int64))
     assert d == -(1 << 40)
+
+
+def test_pair_table_grows_before_it_overflows():
+    """A SoilSim whose table has no slot to spare beyond the growth headroom grows it while
+    a knife cuts (between advance calls) and gives the same results as one with room to
+    spare; a reset restores the bed's pairs into the grown table."""
+    import soil.sim as sim_mod
+    from soil import SoilSim, Tool, get_params
+    from soil.bed import build_bed
+    from soil.pairs import REVLEN, ROWLEN
+
+    bed = build_bed(get_params("paper_table3"), length_m=0.6, depth_m=0.1, seed=0)
+    tool = Tool(points_local_m=[(0.0, 0.0), (0.0, -0.12)], width_m=[0.15])
+    poses = [np.array([[0.1 + 0.004 * k, 0.02 - 0.002 * k, 0.0]]) for k in range(60)]
+    vel = np.array([[4.0, -2.0, 0.0]])
+
+    def make(slots):
+        old = sim_mod.ROW_SLOTS, sim_mod.REV_SLOTS
+        sim_mod.ROW_SLOTS = sim_mod.REV_SLOTS = slots
+        try:
+            return SoilSim(bed, tools=[tool], sleep=True)
+        finally:
+            sim_mod.ROW_SLOTS, sim_mod.REV_SLOTS = old
+
+    probe = make(32)
+    m0 = int(max(probe.nbr[:, ROWLEN].max(), probe.nbr[:, REVLEN].max()))
+    tight = make(m0 + sim_mod.PAIR_SLOTS_HEADROOM)  # no growth at construction
+    assert tight.n_pair_table_growths == 0
+    for p in poses:
+        tight.advance(1e-3, p, vel)
+        probe.advance(1e-3, p, vel)
+    assert tight.n_pair_table_growths >= 1 and probe.n_pair_table_growths == 0
+    np.testing.assert_array_equal(tight.positions_m, probe.positions_m)
+    for a, b in zip(tight.pairs(), probe.pairs(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    tight.reset()
+    probe.reset()
+    np.testing.assert_array_equal(tight.pairs()[0], probe.pairs()[0])
+    tight.advance(1e-3, poses[0], vel)
+    probe.advance(1e-3, poses[0], vel)
+    np.testing.assert_array_equal(tight.positions_m, probe.positions_m)
