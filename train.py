@@ -112,9 +112,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     if env_kwargs["backend"] == "dem" and args.timesteps is None:
         print(
-            "The default DEM run (2048 steps on 1.5 m bins, then every baseline on 2 seeds "
-            "there) took 5 min 39 s on a 2-core machine: 250 s of training, the rest "
-            "evaluation (README). The committed policy (agents/pretrained) took 12 288 steps.",
+            "The default DEM run: 2048 steps on 1.5 m bins, then every baseline on 2 seeds "
+            "there (measured times in the README). The committed policy (agents/pretrained) "
+            "took 49 152 steps (agents/pretrained/config.json).",
             flush=True,
         )
 
