@@ -16,10 +16,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import njit_serial
+from ._jit import njit_always_inline, njit_serial
 from .layout import AWAKE, P_GCS, P_GNX, P_GNY, P_GX0, P_GY0, P_SKIN, XR, YR, R, X, Y
 
 MAX_CANDIDATES = 256
+
+
+@njit_always_inline
+def sort_small(a, m) -> None:
+    """Insertion sort of ``a[:m]`` in place (a handful of neighbour indices)."""
+    for k in range(1, m):
+        v = a[k]
+        b = k - 1
+        while b >= 0 and a[b] > v:
+            a[b + 1] = a[b]
+            b -= 1
+        a[b + 1] = v
 
 
 @njit_serial
@@ -105,14 +117,7 @@ def build_pairs(P, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h, n_old
                             return -2
                         cand[m] = j
                         m += 1
-        # insertion sort (a handful of entries)
-        for a in range(1, m):
-            v = cand[a]
-            b = a - 1
-            while b >= 0 and cand[b] > v:
-                cand[b + 1] = cand[b]
-                b -= 1
-            cand[b + 1] = v
+        sort_small(cand, m)
         for a in range(m):
             j = cand[a]
             if k >= cap:

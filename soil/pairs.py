@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from ._jit import njit_serial
-from .grid import MAX_CANDIDATES
+from .grid import MAX_CANDIDATES, sort_small
 from .layout import (
     AWAKE,
     C_MAXREV,
@@ -226,13 +226,7 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                         cut = ri + P[j, R] + skin if j > i else P[j, R] + ri + skin
                         cand[m] = j
                         m += (j != i) & (dx * dx + dy * dy < cut * cut)
-            for a in range(1, m):
-                v = cand[a]
-                b = a - 1
-                while b >= 0 and cand[b] > v:
-                    cand[b + 1] = cand[b]
-                    b -= 1
-                cand[b + 1] = v
+            sort_small(cand, m)
         # row i from the partners above i, histories from the old row (untouched when its
         # partners are unchanged, the common case)
         base = i * d

@@ -74,6 +74,23 @@ def _flat(n, pair_ij, pair_h, nbr):
 ROW_CAP = 32
 
 
+def _full_search(seed, n, length, slots=16):
+    """Random disks (see _kernel_grid) with unit masses, binned, and the full search's
+    lexicographic list: (rng, rad, P, Q, prm, cells, ij (k, 2), h (k, 2))."""
+    from soil import layout as L
+    from soil.grid import bin_particles, build_pairs
+
+    rng = np.random.default_rng(seed)
+    pos, rad, skin, P, Q, prm, cells = _kernel_grid(rng, n, length)
+    P[:, L.M] = 1.0
+    bin_particles(P, Q, n, prm, *cells)
+    cap = slots * n
+    flat_ij, flat_h = np.zeros((cap, 2), np.int64), np.zeros((cap, 2))
+    k = build_pairs(P, n, prm, *cells, np.zeros((1, 2), np.int64), np.zeros((1, 2)), 0,
+                    flat_ij, flat_h)
+    return rng, rad, P, Q, prm, cells, flat_ij[:k].copy(), flat_h[:k].copy()
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_pair_table_update_equals_full_search(seed):
     """The pair table updated from the moved particles only holds, after each of several
@@ -176,20 +193,13 @@ def test_active_lists_equal_a_filter_of_every_pair_and_bond():
     and intact bonds with an awake member and no retired one, in ascending order (the order
     of the force sums), as a scan of every pair and bond gives them."""
     from soil import layout as L
-    from soil.grid import bin_particles, build_pairs
     from soil.pairs import active_lists, bond_rows
 
-    rng = np.random.default_rng(7)
     n = 400
-    pos, rad, skin, P, Q, prm, (cell_start, cell_list, cell_idx) = _kernel_grid(rng, n, 0.5)
-    P[:, L.M] = 1.0
-    bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
+    rng, _, P, Q, prm, _, ij, h = _full_search(7, n, 0.5)
+    k = len(ij)
     cap = 16 * n
-    flat_ij, flat_h = np.zeros((cap, 2), np.int64), np.zeros((cap, 2))
-    k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, np.zeros((1, 2), np.int64),
-                    np.zeros((1, 2)), 0, flat_ij, flat_h)
-    ij = flat_ij[:k].copy()
-    pair_ij, _, nbr = _table_from(n, ij, flat_h[:k], P, prm)
+    pair_ij, _, nbr = _table_from(n, ij, h, P, prm)
     bonds = ij[rng.random(k) < 0.6]  # a bond network on a subset of the contacts
     bond_st = (rng.random(len(bonds)) < 0.2).astype(np.int64)  # some broken (status 1)
     awake = rng.choice([1, 0, -1], size=n, p=[0.2, 0.75, 0.05])
@@ -223,19 +233,13 @@ def test_a_full_pair_row_is_an_error_not_a_lost_pair():
     """A row or reverse index that cannot hold a particle's pairs is reported (load_rows
     False, update_pairs the capacity code), never silently truncated."""
     from soil import layout as L
-    from soil.grid import bin_particles, build_pairs
     from soil.pairs import load_rows, update_pairs
 
-    rng = np.random.default_rng(11)
     n = 300
-    pos, rad, skin, P, Q, prm, (cell_start, cell_list, cell_idx) = _kernel_grid(rng, n, 0.3)
-    P[:, L.M] = 1.0
-    bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
-    cap = 32 * n
-    flat_ij, flat_h = np.zeros((cap, 2), np.int64), np.zeros((cap, 2))
-    k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, np.zeros((1, 2), np.int64),
-                    np.zeros((1, 2)), 0, flat_ij, flat_h)
-    rows = np.bincount(flat_ij[:k, 0], minlength=n)
+    _, _, P, Q, prm, (cell_start, cell_list, cell_idx), flat_ij, flat_h = _full_search(
+        11, n, 0.3, slots=32)
+    k = len(flat_ij)
+    rows = np.bincount(flat_ij[:, 0], minlength=n)
     small = int(rows.max()) - 1  # one slot short for the fullest row
     pair_ij = np.zeros((small * n, 2), np.int64)
     pair_h = np.zeros((small * n, L.NPH))
