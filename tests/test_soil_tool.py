@@ -15,6 +15,7 @@ def bed(tmp_path_factory):
 
 
 KNIFE = soil.Tool(points_local_m=[[0.0, 0.0], [0.0, -0.08], [0.01, -0.1]], width_m=[0.15, 0.12])
+MIDS = 0.5 * (np.asarray(KNIFE.points_local_m)[:-1] + np.asarray(KNIFE.points_local_m)[1:])
 
 
 def push(bed, sleep, speed=0.5, duration=0.4):
@@ -33,6 +34,14 @@ def push(bed, sleep, speed=0.5, duration=0.4):
         # the totals are the segment sums (exact up to round-off)
         np.testing.assert_allclose(
             loads.total_force_N[0], loads.force_N[0].sum(axis=0), rtol=1e-12, atol=1e-12
+        )
+        # ... and the moment about the tool origin is the segment moments plus mid x F
+        # (the knife does not turn, so the midpoints keep their body-frame offsets)
+        f = loads.force_N[0]
+        np.testing.assert_allclose(
+            loads.total_moment_Nm[0],
+            (loads.moment_Nm[0] + MIDS[:, 0] * f[:, 1] - MIDS[:, 1] * f[:, 0]).sum(),
+            rtol=1e-12, atol=1e-12,
         )
     sim.mean_awake = float(np.mean(awake))
     return sim, np.array(forces), np.array(moments)
