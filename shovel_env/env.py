@@ -128,7 +128,8 @@ class ShovelSoilEnv(gym.Env):
     ``soil_variation`` (0.15: the
     standard deviation of ln(scale) of a smooth random field scaling bond strength and
     stiffness along the bin, drawn from the reset seed; 0 is the paper's uniform bin),
-    ``bin_length_m`` (3.5), ``bed_seed`` (0: which cached bed template),
+    ``bin_length_m`` (3.5), ``bin_depth_m`` (0.2: the soil bed's depth, DEM only, in
+    [0.15, 0.5] m), ``bed_seed`` (0: which cached bed template),
     ``side_restraint`` (True: the soil beside the knife's strip, :class:`soil.SideRestraint`
     with its defaults; a dict overrides them; False: the bare plane bed), ``end_wall``
     (None: a wall at the bin's end only without the side restraint; True/False forces it),
@@ -156,6 +157,7 @@ class ShovelSoilEnv(gym.Env):
         soil_params: str | Any = DEFAULT_SOIL_PARAMS,
         soil_variation: float = 0.15,
         bin_length_m: float = 3.5,
+        bin_depth_m: float = 0.2,
         bed_seed: int = 0,
         side_restraint: bool | dict = True,
         end_wall: bool | None = None,
@@ -182,6 +184,8 @@ class ShovelSoilEnv(gym.Env):
             raise ValueError(f"soil_variation = {soil_variation!r} must be in [0, 1]")
         if not (isinstance(bin_length_m, (int, float)) and 0.5 <= bin_length_m <= 20.0):
             raise ValueError(f"bin_length_m = {bin_length_m!r} must be in [0.5, 20] m")
+        if not (isinstance(bin_depth_m, (int, float)) and 0.15 <= bin_depth_m <= 0.5):
+            raise ValueError(f"bin_depth_m = {bin_depth_m!r} must be in [0.15, 0.5] m")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode = {render_mode!r} is unknown; allowed: None, 'rgb_array', 'human'"
@@ -203,6 +207,7 @@ class ShovelSoilEnv(gym.Env):
                 bin_length_m,
                 drive,
                 soil_params=soil_params,
+                bin_depth_m=float(bin_depth_m),
                 bed_seed=bed_seed,
                 side_restraint=side_restraint,
                 end_wall=end_wall,

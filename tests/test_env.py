@@ -446,7 +446,8 @@ def test_bin_start_is_a_free_face() -> None:
     [(dict(side_restraint="yes"), "side_restraint"), (dict(end_wall=1), "end_wall"),
      (dict(side_restraint={"strip_width_m": -1.0}), "strip_width_m"),
      (dict(dem_dt_s="fast"), "dem_dt_s"), (dict(dem_dt_s=-1e-4), "dem_dt_s"),
-     (dict(soil_params=3), "soil_params"), (dict(soil_params="loam"), "name")],
+     (dict(soil_params=3), "soil_params"), (dict(soil_params="loam"), "name"),
+     (dict(bin_depth_m=0.05), "bin_depth_m")],
 )
 def test_bad_soil_options_are_refused(kw, name) -> None:
     with pytest.raises(ValueError, match=name):
@@ -465,6 +466,21 @@ def test_soil_params_can_be_a_parameter_set() -> None:
     default = gym.make("ShovelSoil-v0", **SHORT_DEM)
     default.reset(seed=0)
     assert env.unwrapped.sim.sim.n_particles > 2 * default.unwrapped.sim.sim.n_particles
+
+
+def test_bin_depth_sets_the_bed() -> None:
+    """A deeper bin holds a deeper bed (the floor at -bin_depth_m), with more particles."""
+    deep = gym.make("ShovelSoil-v0", **SHORT_DEM, bin_depth_m=0.3)
+    deep.reset(seed=0)
+    default = gym.make("ShovelSoil-v0", **SHORT_DEM)
+    default.reset(seed=0)
+    for env, depth in ((deep, 0.3), (default, 0.2)):
+        s = env.unwrapped.sim.sim
+        bottom = (s.positions_m[:, 1] - s.radii_m).min()
+        assert bottom == pytest.approx(-depth, abs=1e-3)  # settled on the floor (Hertz overlap)
+    n_deep = deep.unwrapped.sim.sim.n_particles
+    n_def = default.unwrapped.sim.sim.n_particles
+    assert n_deep == pytest.approx(1.5 * n_def, rel=0.05)
 
 
 def test_end_wall_can_be_forced() -> None:
