@@ -361,9 +361,7 @@ class SoilSim:
         self.cnt = np.zeros(L.NCNT, dtype=np.int64)
         #: How often the pair table has grown (see _grow_pairs_if_needed).
         self.n_pair_table_growths = 0
-        if not load_rows(self.P, prm, n, bed_ij, bed_h, bed_ij.shape[0], self.pair_ij,
-                         self.pair_h, self.nbr):
-            raise RuntimeError("pair table capacity exceeded by the bed's contact list")
+        self._load_pairs(bed_ij, bed_h, "by the bed's contact list")
         self.cnt[L.C_NPAIR] = bed_ij.shape[0]
         self.time_s = 0.0
         rebuild(self.P, Q, n, prm, self.cell_start, self.cell_list, self.cell_idx, self.pair_ij,
@@ -595,11 +593,16 @@ class SoilSim:
         self.pair_h = np.zeros((d * n, L.NPH))
         self.nbr = np.zeros((n, 2 + rv), dtype=np.int64)
         self.act_pair = np.zeros(d * n, dtype=np.int64)
-        if not load_rows(self.P, self.prm, n, ij, h, len(ij), self.pair_ij, self.pair_h,
-                         self.nbr):
-            raise RuntimeError("pair table capacity exceeded while growing it")
-        self.cnt[L.C_REFRESH] = 1  # slot numbers changed
+        self._load_pairs(ij, h, "while growing it")
         self.n_pair_table_growths += 1
+
+    def _load_pairs(self, ij: np.ndarray, h: np.ndarray, what: str) -> None:
+        """Lay a lexicographic pair list (histories h) into the table; the activity lists
+        are refreshed before the next substep (slot numbers change)."""
+        if not load_rows(self.P, self.prm, self.n, ij, h, len(ij), self.pair_ij, self.pair_h,
+                         self.nbr):
+            raise RuntimeError(f"pair table capacity exceeded {what}")
+        self.cnt[L.C_REFRESH] = 1
 
     def _loads(self, q: np.ndarray, duration_s: float, nsub: int) -> Loads:
         nt = len(self.tools)
@@ -635,10 +638,7 @@ class SoilSim:
             ij = np.zeros((k, 2), dtype=np.int64)
             h = np.zeros((k, L.NPH))
             flat_pairs(self.n, state["pair_ij"], state["pair_h"], state["nbr"], ij, h)
-            if not load_rows(self.P, self.prm, self.n, ij, h, k, self.pair_ij, self.pair_h,
-                             self.nbr):
-                raise RuntimeError("pair table capacity exceeded while restoring a state")
-            self.cnt[L.C_REFRESH] = 1
+            self._load_pairs(ij, h, "while restoring a state")
         self.time_s = float(state["time_s"])
 
     def reset(self, variation: float | None = None,
