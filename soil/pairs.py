@@ -70,6 +70,9 @@ ROWLEN, REVLEN, REV0 = 0, 1, 2
 #: cut 5 % and the sleeping one 12 % faster (same results: slot order is pair order).
 ROW_SLOTS = 12
 REV_SLOTS = 16
+#: update_pairs return codes (below any change in the pair count).
+TABLE_FULL = -(1 << 40)
+CELL_CROWDED = -(1 << 41)
 
 
 @njit_serial
@@ -184,9 +187,9 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
 
     Needs the particles binned at these positions (:func:`soil.grid.bin_particles`). Clears
     the ``MOVED`` flags and raises ``cnt[C_MAXROW]`` / ``cnt[C_MAXREV]`` to the longest row
-    and reverse index written. Returns the change in the number of pairs, or ``-(1 << 40)``
-    if a row or reverse index is full, ``-(1 << 41)`` if a cell neighbourhood holds more
-    than MAX_CANDIDATES particles.
+    and reverse index written. Returns the change in the number of pairs, or TABLE_FULL if
+    a row or reverse index is full, CELL_CROWDED if a cell neighbourhood holds more than
+    MAX_CANDIDATES particles.
     """
     nx = int(prm[P_GNX])
     ny = int(prm[P_GNY])
@@ -216,7 +219,7 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                     s0 = cell_start[cc]
                     s1 = cell_start[cc + 1]
                     if m + (s1 - s0) > MAX_CANDIDATES:
-                        return -(1 << 41)
+                        return CELL_CROWDED
                     for s in range(s0, s1):  # branchless append (the test is unpredictable)
                         j = cell_list[s]
                         # the pair test in (min, max) order, symmetric in i and j
@@ -242,7 +245,7 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                     break
         if not same:
             if m - first > d:
-                return -(1 << 40)
+                return TABLE_FULL
             for o in range(nold):
                 oldj[o] = pair_ij[base + o, 1]
                 for q in range(NPH):
@@ -267,7 +270,7 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                         pair_h[p, q] = 0.0
                     set_pair_constants(P, pair_h, p, i, j, prm)
                     if not _rev_add(nbr, j, i):
-                        return -(1 << 40)
+                        return TABLE_FULL
                     if nbr[j, REVLEN] > cnt[C_MAXREV]:
                         cnt[C_MAXREV] = nbr[j, REVLEN]
                     delta += 1
@@ -299,9 +302,9 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                     a = cand[t]  # found, not indexed: a new pair (a, i)
                     if Q[a, MOVED] == 0:
                         if not _row_insert(P, pair_ij, pair_h, nbr, a, i, prm):
-                            return -(1 << 40)
+                            return TABLE_FULL
                         if not _rev_add(nbr, i, a):
-                            return -(1 << 40)
+                            return TABLE_FULL
                         if nbr[a, ROWLEN] > cnt[C_MAXROW]:
                             cnt[C_MAXROW] = nbr[a, ROWLEN]
                         delta += 1

@@ -155,7 +155,7 @@ from .layout import (
     X,
     Y,
 )
-from .pairs import active_lists, update_pairs
+from .pairs import CELL_CROWDED, TABLE_FULL, active_lists, update_pairs
 
 
 # --------------------------------------------------------------------------- activity
@@ -187,10 +187,10 @@ def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
     (``cnt[C_ERR]`` set)."""
     bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
     d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr, cnt)
-    if d == -(1 << 41):
+    if d == CELL_CROWDED:
         cnt[C_ERR] = ERR_CELL_CROWDED
         return False
-    if d == -(1 << 40):
+    if d == TABLE_FULL:
         cnt[C_ERR] = ERR_PAIR_CAPACITY
         return False
     cnt[C_NPAIR] += d

@@ -233,7 +233,7 @@ def test_a_full_pair_row_is_an_error_not_a_lost_pair():
     """A row or reverse index that cannot hold a particle's pairs is reported (load_rows
     False, update_pairs the capacity code), never silently truncated."""
     from soil import layout as L
-    from soil.pairs import load_rows, update_pairs
+    from soil.pairs import TABLE_FULL, load_rows, update_pairs
 
     n = 300
     _, _, P, Q, prm, (cell_start, cell_list, cell_idx), flat_ij, flat_h = _full_search(
@@ -249,7 +249,7 @@ def test_a_full_pair_row_is_an_error_not_a_lost_pair():
     Q[:, L.MOVED] = 1
     d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
                      np.zeros(L.NCNT, np.int64))
-    assert d == -(1 << 40)
+    assert d == TABLE_FULL
 
 
 def test_pair_table_grows_before_it_overflows():
