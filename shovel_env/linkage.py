@@ -231,9 +231,8 @@ class Linkage:
         self._forward_mps = 0.0
         self._shaft_rads = 0.0
         self._build_space(x0_m, int(solver_iterations))
-        self._loads: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        # per load name: the rod and distal resultants as one 10-vector (see _reduction),
-        # and the reduction matrix of its points (reused while the points are the same)
+        # per held load name: the rod and distal resultants as one 10-vector (see
+        # _reduction), and the reduction matrix of its points (reused while they are the same)
         self._load_res: dict[str, np.ndarray] = {}
         self._reductions: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._flatten_loads()
@@ -430,10 +429,8 @@ class Linkage:
     def clear_loads(self, name: str | None = None) -> None:
         """Remove one held load by name, or all of them."""
         if name is None:
-            self._loads.clear()
             self._load_res.clear()
         else:
-            self._loads.pop(name, None)
             self._load_res.pop(name, None)
         self._flatten_loads()
 
@@ -459,7 +456,6 @@ class Linkage:
     def _hold(self, name: str, local: np.ndarray, forces: np.ndarray,
               moments: np.ndarray) -> None:
         """Hold a validated load under ``name`` and update the resultants."""
-        self._loads[name] = (local, forces, moments)
         cached = self._reductions.get(name)
         if cached is None or not np.array_equal(cached[0], local):
             cached = (local.copy(), self._reduction(local))
