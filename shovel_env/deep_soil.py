@@ -7,9 +7,10 @@ Uniform soil (``soil_variation=0`` unless given). Follows the particles whose be
 reaches deeper than ``--below-mm`` (their bottom), away from the bin ends (``EDGE_M``), and
 reports for those the env counts as tilled (moved one radius or lost half their bonds):
 how far they had moved from their bed position (mm; x along the travel, so negative is
-backwards, y up) by the end of the control step in which they were first counted, where they were then relative to the carriage, and what became of
-them (retired: thrown out of the bin; still holding half their bonds). docs/soil.md,
-"Resolution", quotes its default run.
+backwards, y up) by the end of the control step in which they were first counted, where
+they were then relative to the carriage, and what became of them (retired: thrown out of
+the bin; still holding half their bonds). docs/soil.md, "Resolution", quotes its default
+run.
 """
 
 from __future__ import annotations
