@@ -1,8 +1,10 @@
-"""Whole-or-nothing file output: every file is written to a temporary name beside its
-target and renamed into place, so an interrupted run never leaves a half-written file."""
+"""Whole-or-nothing file output (every file is written to a temporary name beside its
+target and renamed into place, so an interrupted run never leaves a half-written file),
+and the small command-line helpers the commands share."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import tempfile
@@ -71,3 +73,23 @@ def parse_kv(items: list[str] | None) -> dict[str, Any]:
         if isinstance(out[k], list):
             out[k] = tuple(out[k])
     return out
+
+
+def constant_episode_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """Command-line parser of the commands that run one constant-speed episode: --forward
+    (m/s), --shaft (r/min), --seed, --env-kwargs key=value ..., --json."""
+    ap = argparse.ArgumentParser(prog=prog, description=description)
+    ap.add_argument("--forward", type=float, default=0.45, help="forward speed, m/s")
+    ap.add_argument("--shaft", type=float, default=140.0, help="shaft speed, r/min")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--env-kwargs", nargs="*", default=None)
+    ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    return ap
+
+
+def parse_env_kwargs(ap: argparse.ArgumentParser, items: list[str] | None) -> dict[str, Any]:
+    """:func:`parse_kv`, a malformed item reported as the parser's usage error."""
+    try:
+        return parse_kv(items)
+    except ValueError as exc:
+        ap.error(str(exc))

@@ -14,14 +14,13 @@ time per simulated second. The commands that produced the README's soil-regime t
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from typing import Any
 
 import numpy as np
 
-from shovel_env._io import parse_kv, print_results
+from shovel_env._io import constant_episode_parser, parse_env_kwargs, print_results
 
 #: Soil columns this close to either end of the bin are left out of the depth statistics (m).
 EDGE_M = 0.4
@@ -88,21 +87,12 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    ap = argparse.ArgumentParser(prog="python -m shovel_env.constant_run",
-                                 description=__doc__.split("\n")[0])
-    ap.add_argument("--forward", type=float, default=0.45, help="forward speed, m/s")
-    ap.add_argument("--shaft", type=float, default=140.0, help="shaft speed, r/min")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--env-kwargs", nargs="*", default=None)
+    ap = constant_episode_parser("python -m shovel_env.constant_run", __doc__.split("\n")[0])
     ap.add_argument("--radius-mm", type=float, default=None,
                     help="mean particle radius (mm) of the soil set, bonding radius scaled "
                          "with it (a resolution study; default: the set's own)")
-    ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = ap.parse_args(argv)
-    try:
-        kw = parse_kv(args.env_kwargs)
-    except ValueError as exc:
-        ap.error(str(exc))
+    kw = parse_env_kwargs(ap, args.env_kwargs)
     if args.radius_mm is not None:
         import soil
         from shovel_env.coupling import DEFAULT_SOIL_PARAMS

@@ -15,13 +15,12 @@ run.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from typing import Any
 
 import numpy as np
 
-from shovel_env._io import parse_kv, print_results
+from shovel_env._io import constant_episode_parser, parse_env_kwargs, print_results
 
 #: Particles whose bed position is this close to either end of the bin are left out (m).
 EDGE_M = 0.6
@@ -88,20 +87,11 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    ap = argparse.ArgumentParser(prog="python -m shovel_env.deep_soil",
-                                 description=__doc__.split("\n")[0])
-    ap.add_argument("--forward", type=float, default=0.45, help="forward speed, m/s")
-    ap.add_argument("--shaft", type=float, default=140.0, help="shaft speed, r/min")
-    ap.add_argument("--seed", type=int, default=0)
+    ap = constant_episode_parser("python -m shovel_env.deep_soil", __doc__.split("\n")[0])
     ap.add_argument("--below-mm", type=float, default=130.0,
                     help="follow particles whose bed bottom is deeper than this (mm)")
-    ap.add_argument("--env-kwargs", nargs="*", default=None)
-    ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = ap.parse_args(argv)
-    try:
-        kw = parse_kv(args.env_kwargs)
-    except ValueError as exc:
-        ap.error(str(exc))
+    kw = parse_env_kwargs(ap, args.env_kwargs)
     print_results(run(args.forward, args.shaft, args.seed, args.below_mm, kw), args.json)
     return 0
 
