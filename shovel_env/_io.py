@@ -64,7 +64,7 @@ def parse_kv(items: list[str] | None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in items or []:
         if "=" not in item:
-            raise ValueError(f"--env-kwargs item {item!r} must look like key=value")
+            raise ValueError(f"item {item!r} must look like key=value")
         k, v = item.split("=", 1)
         try:
             out[k] = json.loads(v)

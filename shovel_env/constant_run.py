@@ -60,6 +60,8 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
             "shaft_rpm": shaft_rpm,
             "seed": seed,
             "soil_params": u.sim.params.name,
+            "bond_sigma_Pa": u.sim.params.bond_sigma_Pa,
+            "bond_tau_Pa": u.sim.params.bond_tau_Pa,
             "radius_mm": u.sim.params.radius_m * 1e3,
             "side_restraint": None if side is None else {
                 k: getattr(side, k) for k in side.__dataclass_fields__},
@@ -91,16 +93,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--radius-mm", type=float, default=None,
                     help="mean particle radius (mm) of the soil set, bonding radius scaled "
                          "with it (a resolution study; default: the set's own)")
+    ap.add_argument("--param", nargs="*", default=None, metavar="FIELD=VALUE",
+                    help="override soil.SoilParams fields of the set, e.g. "
+                         "bond_sigma_Pa=2.45e5 (an exploration; applied after --radius-mm)")
     args = ap.parse_args(argv)
     kw = parse_env_kwargs(ap, args.env_kwargs)
-    if args.radius_mm is not None:
+    over = parse_env_kwargs(ap, args.param)
+    if args.radius_mm is not None or over:
         import soil
         from shovel_env.coupling import DEFAULT_SOIL_PARAMS
 
         p = soil.get_params(kw.get("soil_params", DEFAULT_SOIL_PARAMS))
-        r = args.radius_mm * 1e-3
-        kw["soil_params"] = p.replace(radius_m=r, bonding_radius_m=p.bonding_radius_m * r /
-                                      p.radius_m)
+        if args.radius_mm is not None:
+            r = args.radius_mm * 1e-3
+            p = p.replace(radius_m=r, bonding_radius_m=p.bonding_radius_m * r / p.radius_m)
+        try:
+            kw["soil_params"] = p.replace(**over)
+        except (TypeError, ValueError) as exc:
+            ap.error(f"--param: {exc}")
     print_results(run(args.forward, args.shaft, args.seed, kw), args.json)
     return 0
 

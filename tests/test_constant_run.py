@@ -50,3 +50,15 @@ def test_bad_loosening_threshold_is_refused():
 
     with pytest.raises(ValueError, match="loose_displacement_m"):
         gym.make("ShovelSoil-v0", bin_length_m=1.0, loose_displacement_m=-1.0)
+
+
+def test_constant_run_overrides_soil_fields(capsys):
+    """--param replaces fields of the soil set (validated); a stronger bond is used as
+    given, an unknown field or a bad value is a usage error."""
+    constant_run.main(["--json", "--param", "bond_sigma_Pa=2.45e5", "--env-kwargs",
+                       "bin_length_m=1.0"])
+    res = json.loads(capsys.readouterr().out)
+    assert res["bond_sigma_Pa"] == 2.45e5 and res["bond_tau_Pa"] == pytest.approx(8.64e4)
+    for bad in ("no_such_field=1", "bond_sigma_Pa=-1"):
+        with pytest.raises(SystemExit):
+            constant_run.main(["--param", bad, "--env-kwargs", "bin_length_m=1.0"])
