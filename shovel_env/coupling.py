@@ -432,14 +432,19 @@ class DemBackend(_Backend):
             torque, bending, power, v, rpm, link.x_m, link.time_s, int(broken), idx, depth
         )
 
-    def _update_tillage(self) -> None:
-        """Deepest loosened particle bottom per column (columns not yet final only)."""
+    def loosened(self) -> np.ndarray:
+        """Which particles count as tilled now: moved ``loose_displacement_m`` (default
+        LOOSE_DISPLACEMENT_RADII of their radius) from their bed position, or lost at least
+        LOOSE_BOND_DAMAGE of their bonds. Boolean (n_particles,)."""
         sim = self.sim
-        xy = sim.positions_m
         lim = (LOOSE_DISPLACEMENT_RADII * self.bed_r if self.loose_displacement_m is None
                else self.loose_displacement_m)
-        moved = np.hypot(*(xy - self.bed_xy).T) > lim
-        loose = moved | (sim.bond_damage >= LOOSE_BOND_DAMAGE)
+        moved = np.hypot(*(sim.positions_m - self.bed_xy).T) > lim
+        return moved | (sim.bond_damage >= LOOSE_BOND_DAMAGE)
+
+    def _update_tillage(self) -> None:
+        """Deepest loosened particle bottom per column (columns not yet final only)."""
+        loose = self.loosened()
         if not loose.any():
             return
         # Depth reached by the loosening: the original (bed) position of the particle.

@@ -45,7 +45,6 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
         x0 = b.bed_xy[:, 0]
         bottom = -(b.bed_xy[:, 1] - b.bed_r)
         sel = (bottom > below_mm * 1e-3) & (x0 > EDGE_M) & (x0 < b.bin_length_m - EDGE_M)
-        lim = b.bed_r if b.loose_displacement_m is None else b.loose_displacement_m
         first = np.zeros(len(x0), dtype=bool)
         disp = np.zeros((len(x0), 2))
         rel = np.zeros(len(x0))
@@ -54,8 +53,7 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
         while not (terminated or truncated):
             _, _, terminated, truncated, _ = env.step(action)
             dd = b.sim.positions_m - b.bed_xy
-            tilled = (np.hypot(*dd.T) > lim) | (b.sim.bond_damage >= LOOSE_BOND_DAMAGE)
-            new = sel & tilled & ~first
+            new = sel & b.loosened() & ~first
             first |= new
             disp[new] = dd[new]
             rel[new] = x0[new] - b.link.x_m
