@@ -13,17 +13,66 @@ Switches, read once at import time (numba freezes globals at compile time):
 
 All kernels are compiled with ``cache=True`` (files next to the sources or under
 ``NUMBA_CACHE_DIR``). Kernels take flat float64/int64 arrays and scalars only, so each
-compiles exactly once.
+compiles exactly once. numba keys a cached kernel on its own source file only: a kernel
+that calls one from another module, or reads a constant of :mod:`soil.layout`, would keep
+running stale machine code after that module changed. :func:`drop_stale_caches` therefore
+removes every cached kernel of the package (at import, before any is loaded) whenever the
+sources or the switches above differ from those the caches were built with.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 
 import numba
 
 FASTMATH: bool = os.environ.get("SHOVEL_SOIL_FASTMATH", "1") != "0"
 PARALLEL: bool = os.environ.get("SHOVEL_SOIL_PARALLEL", "1") != "0"
+
+
+def drop_stale_caches(src_dir: Path, cache_dir: Path, switches: str) -> bool:
+    """Delete the numba cache files (``*.nbi``, ``*.nbc``) in ``cache_dir`` unless the stamp
+    there matches the hash of every ``*.py`` in ``src_dir`` and ``switches``; then write the
+    stamp (whole or not at all). Returns True if caches were dropped. A cache directory that
+    cannot be written is left alone (numba then compiles in memory or elsewhere)."""
+    h = hashlib.sha256(switches.encode())
+    for f in sorted(src_dir.glob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    key = h.hexdigest()
+    stamp = cache_dir / "soil_kernels.sha256"
+    try:
+        if stamp.read_text() == key:
+            return False
+    except OSError:
+        pass
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        for f in list(cache_dir.glob("*.nbi")) + list(cache_dir.glob("*.nbc")):
+            f.unlink(missing_ok=True)
+        tmp = stamp.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(key)
+        tmp.replace(stamp)
+    except OSError:
+        return False
+    return True
+
+
+def _cache_dir(src_dir: Path) -> Path:
+    """Where numba puts this package's caches: next to the sources, or under
+    ``NUMBA_CACHE_DIR`` in ``<folder name>_<sha1 of the folder's path>`` (numba's
+    ``_CacheLocator.get_suitable_cache_subpath``)."""
+    user = numba.config.CACHE_DIR
+    if not user:
+        return src_dir / "__pycache__"
+    path = os.path.abspath(src_dir)
+    return Path(user) / f"{os.path.basename(path)}_{hashlib.sha1(path.encode()).hexdigest()}"
+
+
+_SRC = Path(__file__).resolve().parent
+drop_stale_caches(_SRC, _cache_dir(_SRC), f"fastmath={FASTMATH} parallel={PARALLEL}")
 
 FASTMATH_FLAGS = {"reassoc", "contract", "arcp", "nsz"} if FASTMATH else False
 

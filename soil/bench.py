@@ -132,8 +132,8 @@ def profile_split(bed, duration_s: float) -> dict:
     pc = time.perf_counter_ns
 
     def reb():
-        rebuild(P, Q, n, prm, sim.cell_start, sim.cell_list, sim.cell_idx, sim.pair_ij,
-                sim.pair_h, sim.nbr, cnt)
+        rebuild(P, Q, n, prm, sim.act_p, cnt[L.C_NACT_P], sim.cell_start, sim.cell_list,
+                sim.cell_idx, sim.pair_ij, sim.pair_h, sim.nbr, cnt)
 
     def refresh():
         refresh_active(n, Q, sim.pair_ij, sim.nbr, sim.mark, sim.bond_ij, sim.bond_st,

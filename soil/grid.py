@@ -3,9 +3,11 @@
 Cells are squares of side ``2 r_max + skin`` on a fixed grid covering the bin (with a
 margin); a particle outside the grid is put in the nearest edge cell, which keeps every
 pair within one cell of each other (clamping is monotone), so nothing is missed. Pairs
-``(i, j), i < j`` closer than ``r_i + r_j + skin`` are listed in lexicographic order,
-which lets the contact histories of the previous list be carried over by a merge. The
-list is rebuilt when any particle has moved more than ``skin / 2`` since the last build.
+``(i, j), i < j`` whose reference positions (``XR, YR``: where each particle was when its
+neighbours were last searched) are closer than ``r_i + r_j + skin`` are listed in
+lexicographic order, which lets the contact histories of the previous list be carried over
+by a merge. While no particle is more than ``skin / 2`` from its reference position, every
+pair in contact is listed (``soil.step.rebuild`` keeps it so).
 
 The simulation keeps its pairs in the per-particle table of :mod:`soil.pairs`, updated
 from the moved particles only; :func:`build_pairs` (the full search into a compact list)
@@ -17,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit_always_inline, njit_serial
-from .layout import AWAKE, P_GCS, P_GNX, P_GNY, P_GX0, P_GY0, P_SKIN, XR, YR, R, X, Y
+from .layout import AWAKE, MOVED, P_GCS, P_GNX, P_GNY, P_GX0, P_GY0, P_SKIN, XR, YR, R, X, Y
 
 MAX_CANDIDATES = 256
 
@@ -49,7 +51,8 @@ def cell_of(x: float, y: float, prm) -> int:
 
 @njit_serial
 def bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx) -> None:
-    """Counting sort of particles into cells; also stores the reference positions.
+    """Counting sort of particles into cells by their reference positions ``XR, YR``; the
+    particles flagged ``Q[i, MOVED]`` first take their current position as reference.
 
     Retired particles (``Q[i, AWAKE] < 0``, see :func:`soil.step.sleep_update`) are put in
     no cell (``cell_idx[i] = -1``), so they are in no pair and no tool or sleep search."""
@@ -57,17 +60,17 @@ def bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx) -> None:
     for c in range(ncell + 1):
         cell_start[c] = 0
     for i in range(n):
-        P[i, XR] = P[i, X]
-        P[i, YR] = P[i, Y]
+        if Q[i, MOVED] != 0:
+            P[i, XR] = P[i, X]
+            P[i, YR] = P[i, Y]
         if Q[i, AWAKE] < 0:
             cell_idx[i] = -1
             continue
-        c = cell_of(P[i, X], P[i, Y], prm)
+        c = cell_of(P[i, XR], P[i, YR], prm)
         cell_idx[i] = c
         cell_start[c + 1] += 1
     for c in range(ncell):
         cell_start[c + 1] += cell_start[c]
-    # fill using a running cursor stored temporarily in cell_list's tail via a local copy
     cursor = cell_start[:ncell].copy()
     for i in range(n):
         c = cell_idx[i]
@@ -79,7 +82,8 @@ def bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx) -> None:
 
 @njit_serial
 def build_pairs(P, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h, n_old, new_ij, new_h):
-    """Pair list from the binned particles, histories carried over from the old list.
+    """Pair list from the binned particles (their reference positions ``XR, YR``),
+    histories carried over from the old list.
 
     Returns the number of pairs, -1 if ``new_ij`` is too small, -2 if a cell neighbourhood
     holds more than MAX_CANDIDATES candidates.
@@ -98,8 +102,8 @@ def build_pairs(P, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h, n_old
             continue
         cx = c // ny
         cy = c - cx * ny
-        xi = P[i, X]
-        yi = P[i, Y]
+        xi = P[i, XR]
+        yi = P[i, YR]
         ri = P[i, R]
         m = 0
         for ix in range(max(cx - 1, 0), min(cx + 2, nx)):
@@ -109,8 +113,8 @@ def build_pairs(P, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h, n_old
                     j = cell_list[s]
                     if j <= i:
                         continue
-                    dx = P[j, X] - xi
-                    dy = P[j, Y] - yi
+                    dx = P[j, XR] - xi
+                    dy = P[j, YR] - yi
                     cut = ri + P[j, R] + skin
                     if dx * dx + dy * dy < cut * cut:
                         if m >= MAX_CANDIDATES:
@@ -191,6 +195,7 @@ def neighbour_pairs(positions_m: np.ndarray, radii_m: np.ndarray, skin_m: float)
     cell_list = np.zeros(n, dtype=np.int64)
     cell_idx = np.zeros(n, dtype=np.int64)
     Q = np.zeros((n, NPI), dtype=np.int64)
+    Q[:, MOVED] = 1  # the positions given are the reference positions
     bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
     cap = max(16 * n, 16)
     while True:

@@ -11,8 +11,10 @@ NPF = 15
 # springs and dashpots both use them. (Dashpots on a predicted full-step velocity were
 # tried: second-order damping, but the stable step of a damped spring fell by 20-40 %.)
 
-# particle ints; MOVED: the particle was integrated (so may have moved) since the last
-# neighbour-list update (see soil.pairs.update_pairs)
+# XR, YR: the particle's reference position, where it was when its neighbours were last
+# searched (its grid cell is the reference position's; soil.step.rebuild)
+# particle ints; MOVED: the particle's neighbours are to be searched again at the next
+# pair-table update (soil.step.rebuild sets it, soil.pairs.update_pairs clears it)
 AWAKE, QUIET, NB0, NBB, MOVED = range(5)
 NPI = 5
 
@@ -83,8 +85,11 @@ NSW = 9
     P_SLEEP_EVERY,
     P_RETIRE_X0,
     P_RETIRE_X1,
-) = range(35)
-NPRM = 35
+    P_RESEARCH,
+) = range(36)
+NPRM = 36
+# P_RESEARCH: at a pair-table update, the awake particles farther than this from their
+# reference position are searched again (m; the others keep theirs, see soil.step.rebuild)
 
 # counters
 (
@@ -105,8 +110,10 @@ NPRM = 35
     C_RETIRED,
     C_MAXROW,
     C_MAXREV,
-) = range(17)
-NCNT = 17
+    C_NSEARCH,
+) = range(18)
+NCNT = 18
+# C_NSEARCH: particles whose neighbours were searched (soil.pairs.update_pairs), all updates
 # C_MAXROW, C_MAXREV: the longest pair-table row and reverse index written so far
 # (soil.pairs.update_pairs; SoilSim grows the table before they can overflow)
 

@@ -12,17 +12,20 @@ gives bit-identical force sums). ``pair_ij`` (n D, 2) holds ``(i, j)`` per slot 
 (``ROWLEN``), and the particles ``a < i`` whose row holds ``i`` (``REVLEN`` of them from
 ``REV0``, sorted): the reverse index that finds every pair of a particle in O(D).
 
-Update (:func:`update_pairs`). The particles flagged ``Q[:, MOVED]`` (the awake ones: the
-others' positions are bit-identical to those at the previous update) are visited in
-ascending order. For each, the 9-cell search gives the partners within ``r_i + r_j +
-skin``; its row is rewritten from the partners above it (histories carried over from the
-old row), and for each unmoved partner below it the pair is inserted into, kept in or
-(by the reverse index) removed from that partner's row. Pairs of two unmoved particles are
-not touched at all. A retired particle (in no grid cell, see :func:`soil.grid.bin_particles`)
-loses all its pairs. The result equals :func:`soil.grid.build_pairs` on the same positions,
-pair for pair and history for history (tested), at O(moved x candidates) cost instead of
-O(pairs + n): the compact list of the earlier driver copied, sorted and merged every pair
-(7 000 in the env, 90 % of them between sleeping particles) at each rebuild.
+Update (:func:`update_pairs`). Pairs are found from the particles' reference positions
+``XR, YR`` (where each was when its neighbours were last searched; :func:`soil.step.rebuild`
+says which particles take a new one and why no contact is missed). The particles flagged
+``Q[:, MOVED]`` (those with a new reference position; the others' are unchanged since the
+previous update) are visited in ascending order. For each, the 9-cell search gives the
+partners within ``r_i + r_j + skin``; its row is rewritten from the partners above it
+(histories carried over from the old row), and for each unmoved partner below it the pair
+is inserted into, kept in or (by the reverse index) removed from that partner's row. Pairs
+of two unmoved particles are not touched at all. A retired particle (in no grid cell, see
+:func:`soil.grid.bin_particles`) loses all its pairs. The result equals
+:func:`soil.grid.build_pairs` on the same reference positions, pair for pair and history
+for history (tested), at O(moved x candidates) cost instead of O(pairs + n): the compact
+list of the earlier driver copied, sorted and merged every pair (7 000 in the env, 90 % of
+them between sleeping particles) at each rebuild.
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ from .layout import (
     AWAKE,
     C_MAXREV,
     C_MAXROW,
+    C_NSEARCH,
+    C_REFRESH,
     MOVED,
     NPH,
     P_AL_SS,
@@ -54,10 +59,10 @@ from .layout import (
     PC_FI,
     PC_RS,
     PC_RSTAR,
+    XR,
+    YR,
     M,
     R,
-    X,
-    Y,
 )
 
 #: Columns of the ``nbr`` table: row length, reverse-index length, first reverse entry.
@@ -183,10 +188,11 @@ def _row_remove(pair_ij, pair_h, nbr, a, j) -> None:
 @njit_serial
 def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
                  cnt) -> int:
-    """Bring the table up to date with the current positions (see the module docstring).
+    """Bring the table up to date with the reference positions (module docstring).
 
     Needs the particles binned at these positions (:func:`soil.grid.bin_particles`). Clears
-    the ``MOVED`` flags and raises ``cnt[C_MAXROW]`` / ``cnt[C_MAXREV]`` to the longest row
+    the ``MOVED`` flags, sets ``cnt[C_REFRESH]`` if any row or reverse index changed, and
+    raises ``cnt[C_MAXROW]`` / ``cnt[C_MAXREV]`` to the longest row
     and reverse index written. Returns the change in the number of pairs, or TABLE_FULL if
     a row or reverse index is full, CELL_CROWDED if a cell neighbourhood holds more than
     MAX_CANDIDATES particles.
@@ -199,6 +205,7 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
     oldj = np.empty(max(d, nbr.shape[1] - REV0), dtype=np.int64)
     oldh = np.empty((d, NPH))
     delta = 0
+    changed = False
     for i in range(n):
         retired = cell_idx[i] < 0
         if Q[i, MOVED] == 0 and not (
@@ -207,11 +214,12 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
         # partners within the cut-off (none for a retired particle), sorted
         m = 0
         if not retired:
+            cnt[C_NSEARCH] += 1
             c = cell_idx[i]
             cx = c // ny
             cy = c - cx * ny
-            xi = P[i, X]
-            yi = P[i, Y]
+            xi = P[i, XR]
+            yi = P[i, YR]
             ri = P[i, R]
             for ix in range(max(cx - 1, 0), min(cx + 2, nx)):
                 for iy in range(max(cy - 1, 0), min(cy + 2, ny)):
@@ -224,8 +232,8 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                         j = cell_list[s]
                         # the pair test in (min, max) order, symmetric in i and j
                         sg = 1.0 if j > i else -1.0
-                        dx = sg * (P[j, X] - xi)
-                        dy = sg * (P[j, Y] - yi)
+                        dx = sg * (P[j, XR] - xi)
+                        dy = sg * (P[j, YR] - yi)
                         cut = ri + P[j, R] + skin if j > i else P[j, R] + ri + skin
                         cand[m] = j
                         m += (j != i) & (dx * dx + dy * dy < cut * cut)
@@ -244,6 +252,7 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                     same = False
                     break
         if not same:
+            changed = True
             if m - first > d:
                 return TABLE_FULL
             for o in range(nold):
@@ -293,6 +302,7 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                     same = False
                     break
         if not same:
+            changed = True
             for t in range(nrev):
                 oldj[t] = nbr[i, REV0 + t]
             t = 0
@@ -322,6 +332,8 @@ def update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h,
                     delta -= 1
     for i in range(n):
         Q[i, MOVED] = 0
+    if changed:
+        cnt[C_REFRESH] = 1  # slot numbers changed: the activity lists are stale
     return delta
 
 

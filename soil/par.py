@@ -35,7 +35,6 @@ from .layout import (
     FY,
     II,
     IM,
-    MOVED,
     P_AL_ST,
     P_BIN_L,
     P_E_ST,
@@ -88,7 +87,6 @@ def _kick_drift_reset(P, Q, act_p, nact, dt, half_skin2, gx, gy, buf, nch):
     n_far = 0
     for k in prange(nact):
         i = act_p[k]
-        Q[i, MOVED] = 1
         P[i, VX] += 0.5 * dt * P[i, FX] * P[i, IM]
         P[i, VY] += 0.5 * dt * P[i, FY] * P[i, IM]
         P[i, W] += 0.5 * dt * P[i, TQ] * P[i, II]
@@ -210,8 +208,8 @@ def advance_kernel_par(
     for k in range(nsub):
         n_far = _kick_drift_reset(P, Q, act_p, cnt[C_NACT_P], dt, half_skin2, gx, gy, buf, nch)
         if n_far > 0:
-            if not rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
-                           cnt):
+            if not rebuild(P, Q, n, prm, act_p, cnt[C_NACT_P], cell_start, cell_list,
+                           cell_idx, pair_ij, pair_h, nbr, cnt):
                 return cnt[C_ERR]
         if cnt[C_REFRESH] != 0:
             # the awake set only changes at the end of a substep, so the forces just reset

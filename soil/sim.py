@@ -15,7 +15,7 @@ from .grid import grid_params
 from .pairs import REV_SLOTS, REVLEN, ROW_SLOTS, ROWLEN, bond_rows, flat_pairs, load_rows
 from .params import BOND_FRACTION, RAYLEIGH_FRACTION, SoilParams
 from .stability import BondNetwork
-from .step import advance_kernel, rebuild, refresh_active
+from .step import advance_kernel, full_rebuild, refresh_active
 from .tools import Loads, Tool, pack_tools, reduce_loads
 
 __all__ = ["SideRestraint", "SoilSim", "variation_field"]
@@ -29,6 +29,10 @@ SLEEP_CHECKS = 20
 SLEEP_EVERY_SUBSTEPS = 5
 #: Verlet skin as a fraction of the mean radius.
 SKIN_FRACTION = 1.25
+#: At a pair-table update, only the awake particles farther than this fraction of the skin
+#: from their reference position (where their neighbours were last searched) are searched
+#: again (soil.step.rebuild); the update is triggered at half the skin.
+RESEARCH_FRACTION = 0.25
 #: Default ``retire_margin_m``: particles farther than this outside either end of the bin
 #: are retired for good (m), with sleeping on (soil.step, "Sleeping"). The env widens it
 #: where its knife reaches farther (shovel_env.coupling.DemBackend).
@@ -339,6 +343,7 @@ class SoilSim:
         prm[L.P_AL_SS], prm[L.P_AL_ST] = al_ss, al_st
         prm[L.P_ETA_R] = p.rolling_damping
         prm[L.P_SKIN] = skin
+        prm[L.P_RESEARCH] = RESEARCH_FRACTION * skin
         prm[L.P_RMAX] = r_max
         prm[L.P_BIN_L] = bed.length_m
         prm[L.P_FLOOR] = -bed.depth_m
@@ -364,8 +369,8 @@ class SoilSim:
         self._load_pairs(bed_ij, bed_h, "by the bed's contact list")
         self.cnt[L.C_NPAIR] = bed_ij.shape[0]
         self.time_s = 0.0
-        rebuild(self.P, Q, n, prm, self.cell_start, self.cell_list, self.cell_idx, self.pair_ij,
-                self.pair_h, self.nbr, self.cnt)
+        full_rebuild(self.P, Q, n, prm, self.cell_start, self.cell_list, self.cell_idx,
+                     self.pair_ij, self.pair_h, self.nbr, self.cnt)
         self._check_error()
         if n:
             self.cnt[L.C_MAXROW] = self.nbr[:, ROWLEN].max()
@@ -776,6 +781,13 @@ class SoilSim:
     def n_rebuilds(self) -> int:
         """Neighbour-list rebuilds so far."""
         return int(self.cnt[L.C_NREBUILD])
+
+    @property
+    def n_searches(self) -> int:
+        """Particle neighbour searches so far, over all rebuilds (``soil.step.rebuild``
+        searches again only the particles more than ``RESEARCH_FRACTION`` of the skin from
+        where they were last searched)."""
+        return int(self.cnt[L.C_NSEARCH])
 
     def kinetic_energy_J(self) -> float:
         """Translational plus rotational kinetic energy of the slab (J)."""

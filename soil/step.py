@@ -100,6 +100,7 @@ from .layout import (
     P_MUR_SS,
     P_MUR_ST,
     P_Q_SLEEP,
+    P_RESEARCH,
     P_RETIRE_X0,
     P_RETIRE_X1,
     P_RMAX,
@@ -181,11 +182,16 @@ def refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, act
 
 
 @njit_serial
-def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr, cnt):
-    """Re-bin the particles and bring the pair table up to date from the moved ones
-    (:func:`soil.pairs.update_pairs`; histories carried over). Returns False on error
-    (``cnt[C_ERR]`` set)."""
+def full_rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr, cnt):
+    """Bin every particle and bring the pair table up to date from the ones flagged
+    ``MOVED`` (all of them for a table built from nothing). Returns False on error."""
     bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
+    return _update_table(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+                         cnt)
+
+
+@njit_serial
+def _update_table(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr, cnt):
     d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr, cnt)
     if d == CELL_CROWDED:
         cnt[C_ERR] = ERR_CELL_CROWDED
@@ -195,18 +201,46 @@ def rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
         return False
     cnt[C_NPAIR] += d
     cnt[C_NREBUILD] += 1
-    cnt[C_REFRESH] = 1
     return True
+
+
+@njit_serial
+def rebuild(P, Q, n, prm, act_p, nact, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+            cnt):
+    """Bring the pair table up to date (:func:`soil.pairs.update_pairs`; histories carried
+    over). Returns False on error (``cnt[C_ERR]`` set).
+
+    Called when an awake particle is more than skin/2 from its reference position. The
+    awake particles more than ``prm[P_RESEARCH]`` from theirs (and any flagged ``MOVED`` by
+    the caller) take their current position as reference and have their neighbours
+    searched again; the others keep their reference positions, cells and pairs. The table
+    then holds every pair whose reference positions are within ``r_i + r_j + skin``: each
+    pair was last tested when the later of its two particles was searched, against the
+    other's reference position, which has not changed since. So while every particle stays
+    within skin/2 of its reference position, no pair in contact is missing; the pairs in
+    the table but not in contact exert nothing and carry no history (the contact law zeroes
+    it on separation), so forces, and their order of summation, are those of a table built
+    from scratch at every update (see :func:`soil.grid.build_pairs`)."""
+    thr2 = prm[P_RESEARCH] * prm[P_RESEARCH]
+    for k in range(nact):
+        i = act_p[k]
+        dx = P[i, X] - P[i, XR]
+        dy = P[i, Y] - P[i, YR]
+        if dx * dx + dy * dy > thr2:
+            Q[i, MOVED] = 1
+    bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
+    return _update_table(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+                         cnt)
 
 
 # --------------------------------------------------------------------------- phases
 @njit_serial
 def kick_drift(P, Q, act_p, nact, dt, half_skin2):
-    """v += dt/2 F/m, x += v dt; returns True when the pair list must be rebuilt."""
+    """v += dt/2 F/m, x += v dt; returns True when the pair list must be rebuilt (a
+    particle is more than skin/2 from its reference position)."""
     need = False
     for k in range(nact):
         i = act_p[k]
-        Q[i, MOVED] = 1
         P[i, VX] += 0.5 * dt * P[i, FX] * P[i, IM]
         P[i, VY] += 0.5 * dt * P[i, FY] * P[i, IM]
         P[i, W] += 0.5 * dt * P[i, TQ] * P[i, II]
@@ -452,8 +486,12 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
     r_max + half thickness + skin. A convex vertex is handled by the segment that ends
     there only, so a particle on a corner is not pushed twice. ``seg_load[s]`` accumulates
     the force of the particles on the segment (N, slab) and its moment about the segment
-    midpoint (N m).
+    midpoint (N m), summed in particle order (so the sums do not depend on which cells the
+    particles are binned in).
     """
+    cap = 64
+    hit_i = np.empty(cap, dtype=np.int64)
+    hit_v = np.empty((cap, 3))
     e_s = prm[P_E_ST]
     g_s = prm[P_G_ST]
     mu = prm[P_MU_ST]
@@ -480,6 +518,7 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
         cx1 = min(max(int(np.floor((max(ax, bx) + g - x0) / cs)), 0), nx_c - 1)
         cy0 = min(max(int(np.floor((min(ay, by) - g - y0) / cs)), 0), ny_c - 1)
         cy1 = min(max(int(np.floor((max(ay, by) + g - y0) / cs)), 0), ny_c - 1)
+        nh = 0
         for icx in range(cx0, cx1 + 1):
             for icy in range(cy0, cy1 + 1):
                 cc = icx * ny_c + icy
@@ -533,9 +572,31 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
                     P[i, FX] += fx
                     P[i, FY] += fy
                     P[i, TQ] += ai * ft + mr
-                    seg_load[s, 0] -= fx
-                    seg_load[s, 1] -= fy
-                    seg_load[s, 2] += -((cxp - mx) * fy - (cyp - my) * fx) - mr
+                    if nh == cap:
+                        cap *= 2
+                        hit_i2 = np.empty(cap, dtype=np.int64)
+                        hit_v2 = np.empty((cap, 3))
+                        hit_i2[:nh] = hit_i[:nh]
+                        hit_v2[:nh] = hit_v[:nh]
+                        hit_i = hit_i2
+                        hit_v = hit_v2
+                    # insertion by particle index (a handful of hits per segment)
+                    k = nh
+                    while k > 0 and hit_i[k - 1] > i:
+                        hit_i[k] = hit_i[k - 1]
+                        hit_v[k, 0] = hit_v[k - 1, 0]
+                        hit_v[k, 1] = hit_v[k - 1, 1]
+                        hit_v[k, 2] = hit_v[k - 1, 2]
+                        k -= 1
+                    hit_i[k] = i
+                    hit_v[k, 0] = fx
+                    hit_v[k, 1] = fy
+                    hit_v[k, 2] = -((cxp - mx) * fy - (cyp - my) * fx) - mr
+                    nh += 1
+        for k in range(nh):
+            seg_load[s, 0] -= hit_v[k, 0]
+            seg_load[s, 1] -= hit_v[k, 1]
+            seg_load[s, 2] += hit_v[k, 2]
 
 
 @njit_serial
@@ -655,7 +716,8 @@ def kick(P, act_p, nact, dt, local_damping):
 @njit_serial
 def sleep_update(P, Q, n, pair_ij, act_pair, bond_ij, bond_st, act_bond, seg, segw,
                  prm, cell_start, cell_list, dmin, cnt):
-    """Put quiet particles far from the tools to sleep; wake the ones the motion reaches."""
+    """Put quiet particles far from the tools to sleep; wake the ones the motion reaches;
+    retire for good the awake ones beyond the retirement margin."""
     v_s2 = prm[P_V_SLEEP] ** 2
     v_w2 = prm[P_V_WAKE] ** 2
     d_sleep = prm[P_D_SLEEP]
@@ -786,8 +848,8 @@ def advance_kernel(
                        act_bond, cnt)
     for k in range(nsub):
         if kick_drift(P, Q, act_p, cnt[C_NACT_P], dt, half_skin2):
-            if not rebuild(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
-                           cnt):
+            if not rebuild(P, Q, n, prm, act_p, cnt[C_NACT_P], cell_start, cell_list,
+                           cell_idx, pair_ij, pair_h, nbr, cnt):
                 return cnt[C_ERR]
         if cnt[C_REFRESH] != 0:
             refresh_active(n, Q, pair_ij, nbr, mark, bond_ij, bond_st, brows, act_p, act_pair,

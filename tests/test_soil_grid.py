@@ -38,6 +38,7 @@ def _kernel_grid(rng, n: int, length: float):
     skin = 0.004
     P = np.zeros((n, L.NPF))
     P[:, L.X], P[:, L.Y], P[:, L.R] = pos[:, 0], pos[:, 1], rad
+    P[:, L.XR], P[:, L.YR] = pos[:, 0], pos[:, 1]  # reference positions: where they are
     Q = np.zeros((n, L.NPI), dtype=np.int64)
     prm = np.zeros(L.NPRM)
     x0, y0, cs, gnx, gny = grid_params(-0.05, length + 0.05, -0.25, 0.05, float(rad.max()), skin)
@@ -93,11 +94,12 @@ def _full_search(seed, n, length, slots=16):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_pair_table_update_equals_full_search(seed):
-    """The pair table updated from the moved particles only holds, after each of several
+    """The pair table updated from the flagged particles only holds, after each of several
     rounds of motion (some particles retired on the way), exactly the full search's pairs
-    (soil.grid.build_pairs on the same positions, histories carried over by its merge), in
-    the same order; new pairs get zero histories and their own constants; the reverse index
-    lists every pair once, sorted."""
+    at the reference positions (soil.grid.build_pairs, histories carried over by its
+    merge), in the same order; new pairs get zero histories and their own constants; the
+    reverse index lists every pair once, sorted. Particles that moved without being
+    flagged keep their reference positions, and so their cells and pairs."""
     from soil import layout as L
     from soil.grid import bin_particles, build_pairs
     from soil.pairs import REV0, REVLEN, ROWLEN, update_pairs
@@ -109,9 +111,9 @@ def test_pair_table_update_equals_full_search(seed):
     prm[L.P_E_SS], prm[L.P_G_SS], prm[L.P_MUR_SS] = 1e8, 4e7, 0.3
     prm[L.P_AL_SS], prm[L.P_ETA_R] = 0.5, 0.3
     cap = 16 * n
+    bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
 
     def full(old_ij, old_h):
-        bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
         new_ij, new_h = np.zeros((cap, 2), np.int64), np.zeros((cap, 2))
         k = build_pairs(P, n, prm, cell_start, cell_list, cell_idx, old_ij, old_h[:, :2],
                         len(old_ij), new_ij, new_h)
@@ -126,15 +128,22 @@ def test_pair_table_update_equals_full_search(seed):
         moved = rng.random(n) < 0.3
         P[moved, L.X] += rng.normal(0.0, 0.003, moved.sum())
         P[moved, L.Y] += rng.normal(0.0, 0.003, moved.sum())
+        drift = ~moved & (rng.random(n) < 0.3)  # moved a little, not flagged
+        P[drift, L.X] += rng.normal(0.0, 0.0005, drift.sum())
         if rnd == 2:  # retire a few of the moved particles (they leave every pair)
             ret = moved & (rng.random(n) < 0.1)
             Q[ret, L.AWAKE] = -1
+        Q[:, L.MOVED] = moved
+        bin_particles(P, Q, n, prm, cell_start, cell_list, cell_idx)
+        np.testing.assert_array_equal(P[moved, L.XR], P[moved, L.X])
+        assert np.all(P[drift, L.XR] != P[drift, L.X])  # the drifters keep their reference
         ref_ij_new, ref_h_new = full(ref_ij, ref_h)
         changed += not np.array_equal(ref_ij_new, ref_ij)
-        Q[:, L.MOVED] = moved
+        cnt = np.zeros(L.NCNT, np.int64)
         d = update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
-                     np.zeros(L.NCNT, np.int64))
+                         cnt)
         assert not Q[:, L.MOVED].any()  # the flags are cleared
+        assert cnt[L.C_REFRESH] == 1  # the table changed: the activity lists are stale
         got_ij, got_h = _flat(n, pair_ij, pair_h, nbr)
         np.testing.assert_array_equal(got_ij, ref_ij_new)
         np.testing.assert_array_equal(got_h[:, :2], ref_h_new)
@@ -153,6 +162,11 @@ def test_pair_table_update_equals_full_search(seed):
         assert nbr[:, ROWLEN].sum() == len(got_ij)
         ref_ij, ref_h = ref_ij_new, ref_h_new
     assert changed == 4  # every round's motion changed the list
+    # an update with nothing flagged changes nothing and asks for no refresh
+    cnt = np.zeros(L.NCNT, np.int64)
+    assert update_pairs(P, Q, n, prm, cell_start, cell_list, cell_idx, pair_ij, pair_h, nbr,
+                        cnt) == 0
+    assert cnt[L.C_REFRESH] == 0
 
 
 def test_retired_particles_are_in_no_pair():
@@ -291,3 +305,38 @@ def test_pair_table_grows_before_it_overflows():
     tight.advance(1e-3, poses[0], vel)
     probe.advance(1e-3, poses[0], vel)
     np.testing.assert_array_equal(tight.positions_m, probe.positions_m)
+
+
+def test_searching_only_the_far_moved_particles_changes_nothing(monkeypatch):
+    """Searching again, at each pair-table update, only the awake particles more than
+    RESEARCH_FRACTION of the skin from their reference positions (soil.step.rebuild) gives
+    bit-identical trajectories and tool loads to searching every awake particle that moved
+    (fraction 0): no contact is ever missing, and the extra pairs kept in the table (in
+    range of the reference positions, not in contact) exert nothing. A knife cut with
+    sleeping and retirement; the default must also search far fewer particles, which is
+    what it is for (this small bed, all awake: 1.8x fewer searches)."""
+    import soil.sim as sim_mod
+    from soil import SoilSim, Tool, get_params
+    from soil.bed import build_bed
+
+    default = sim_mod.RESEARCH_FRACTION
+    assert default > 0.0
+    bed = build_bed(get_params("paper_table3"), length_m=0.6, depth_m=0.1, seed=1)
+    tool = Tool(points_local_m=[(0.0, 0.0), (0.0, -0.08), (0.05, -0.1)], width_m=[0.15, 0.15])
+    vel = np.array([[1.5, -0.4, -2.0]])
+    poses = [np.array([[0.05 + 1.5e-3 * k, 0.01 - 4e-4 * k, -2e-3 * k]]) for k in range(120)]
+
+    def run(fraction):
+        monkeypatch.setattr(sim_mod, "RESEARCH_FRACTION", fraction)
+        sim = SoilSim(bed, tools=[tool], sleep=True, retire_margin_m=0.05)
+        loads = [sim.advance(1e-3, p, vel).total_force_N.copy() for p in poses]
+        return sim, np.array(loads)
+
+    every, f_every = run(0.0)
+    few, f_few = run(default)
+    np.testing.assert_array_equal(few.positions_m, every.positions_m)
+    np.testing.assert_array_equal(few.velocities_m_s, every.velocities_m_s)
+    np.testing.assert_array_equal(f_few, f_every)
+    assert np.abs(f_every).max() > 10.0  # the knife did cut
+    assert few.n_retired == every.n_retired
+    assert few.n_searches * 1.5 < every.n_searches
