@@ -300,7 +300,7 @@ class DemBackend(_Backend):
         soil_threads: int | None = 1,
         side_restraint: bool | dict = True,
         end_wall: bool | None = None,
-        dem_dt_s: float | str | None = None,
+        dem_dt_s: float | str | None = "stable",
         loose_displacement_m: float | None = None,
     ) -> None:
         import soil  # the DEM is only needed by this backend
@@ -363,8 +363,8 @@ class DemBackend(_Backend):
             self.walls = SOIL_WALLS if self.side is not None else SOIL_WALLS_BARE
         else:
             self.walls = SOIL_WALLS_BARE if end_wall else SOIL_WALLS
-        #: DEM step: None the a priori step (default), "stable" each bed's stability
-        #: limit (faster, larger collision errors; docs/soil.md "Time step"), or seconds.
+        #: DEM step: "stable" each bed's stability limit (default), None the a priori step
+        #: (smaller, slower, smaller collision errors; docs/soil.md "Time step"), or seconds.
         ok = dem_dt_s is None or dem_dt_s == "stable" or (
             isinstance(dem_dt_s, (int, float)) and math.isfinite(dem_dt_s) and dem_dt_s > 0)
         if not ok:

@@ -133,8 +133,10 @@ class ShovelSoilEnv(gym.Env):
     ``side_restraint`` (True: the soil beside the knife's strip, :class:`soil.SideRestraint`
     with its defaults; a dict overrides them; False: the bare plane bed), ``end_wall``
     (None: a wall at the bin's end only without the side restraint; True/False forces it),
-    ``dem_dt_s`` (None: the soil's a priori step; ``"stable"``: each bed's stability limit,
-    1.5x larger, faster, with larger collision errors, docs/soil.md "Time step"; or seconds),
+    ``dem_dt_s`` (``"stable"``: each bed's stability limit, min(0.2 T_Rayleigh, 0.7 x the
+    bond network's own limit), 1.56e-4 s for the default soil; None: the soil's a priori
+    step, 1.5x smaller and 1.37x slower, with smaller collision errors and the same furrow
+    and loads within the spread over beds, docs/soil.md "Time step"; or seconds),
     ``loose_displacement_m`` (None: a particle counts as tilled once it has moved one radius
     from its bed position or lost half its bonds; a number: that displacement in m),
     ``control_dt_s`` (0.1), ``multibody_dt_s`` (0.001), ``render_mode`` (None,
@@ -161,7 +163,7 @@ class ShovelSoilEnv(gym.Env):
         bed_seed: int = 0,
         side_restraint: bool | dict = True,
         end_wall: bool | None = None,
-        dem_dt_s: float | str | None = None,
+        dem_dt_s: float | str | None = "stable",
         loose_displacement_m: float | None = None,
         control_dt_s: float = 0.1,
         multibody_dt_s: float = 1e-3,

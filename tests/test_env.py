@@ -492,14 +492,14 @@ def test_end_wall_can_be_forced() -> None:
     assert env.unwrapped.sim.side is not None
 
 
-def test_dem_step_can_be_the_stability_limit_or_given() -> None:
-    env = gym.make("ShovelSoil-v0", **SHORT_DEM, dem_dt_s="stable")
+def test_dem_step_is_the_stability_limit_or_the_a_priori_one_or_given() -> None:
+    env = gym.make("ShovelSoil-v0", **SHORT_DEM)  # default: "stable"
     env.reset(seed=0)
     sim = env.unwrapped.sim.sim
-    default = gym.make("ShovelSoil-v0", **SHORT_DEM)
-    default.reset(seed=0)
-    d = default.unwrapped.sim.sim
-    # the limit (Rayleigh-bound for Table 3) is longer than the a priori default step
+    prior = gym.make("ShovelSoil-v0", **SHORT_DEM, dem_dt_s=None)
+    prior.reset(seed=0)
+    d = prior.unwrapped.sim.sim
+    # the limit (Rayleigh-bound for Table 3) is longer than the a priori step
     assert sim.dt_s == sim.dt_max_s > d.dt_s == d.params.stable_dt_s(max(d.bond_scale.max(), 1.0))
     env.step(env.action_space.sample())  # it runs
     # a given step above the bed's limit is refused at reset, naming the argument
