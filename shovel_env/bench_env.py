@@ -49,6 +49,7 @@ def run(steps: int = 60, repeats: int = 3, backend: str = "dem",
         acc["linkage"] += time.perf_counter() - t
 
     rates, ratios, resets, link_share, dem_share, dts = [], [], [], [], [], []
+    rebuilds, searches = [], []
     for rep in range(repeats):
         t = time.perf_counter()
         env.reset(seed=rep + 1)
@@ -66,6 +67,7 @@ def run(steps: int = 60, repeats: int = 3, backend: str = "dem",
 
             s.advance = timed_advance
             dts.append(s.dt_s)
+            counts0 = (s.n_rebuilds, s.n_searches)
         Linkage.step = timed_step
         acc["linkage"] = acc["dem"] = 0.0
         t = time.perf_counter()
@@ -81,6 +83,9 @@ def run(steps: int = 60, repeats: int = 3, backend: str = "dem",
         Linkage.step = orig_step
         if sim_advance is not None:
             del u.sim.sim.advance
+            nreb = u.sim.sim.n_rebuilds - counts0[0]
+            rebuilds.append(nreb / max(done, 1))
+            searches.append((u.sim.sim.n_searches - counts0[1]) / max(nreb, 1))
         simulated = info["sim_time_s"] - sim0
         rates.append(done / wall)  # the episode may end before ``steps``
         ratios.append(simulated / wall)
@@ -100,6 +105,9 @@ def run(steps: int = 60, repeats: int = 3, backend: str = "dem",
         "reset_s": statistics.median(resets),
         "linkage_share": statistics.median(link_share),
         "dem_share": statistics.median(dem_share),
+        # pair-table updates per env step, particles searched per update (soil.step.rebuild)
+        "dem_rebuilds_per_step": statistics.median(rebuilds) if rebuilds else None,
+        "dem_searches_per_rebuild": statistics.median(searches) if searches else None,
     }
 
 

@@ -103,6 +103,18 @@ class FourBar:
                 f"for a crank-rocker"
             )
 
+    def transmission_angle_range_deg(self) -> tuple[float, float]:
+        """(smallest, largest) transmission angle over a crank turn, degrees: the angle at C
+        between the rod (C->B) and the rocker (C->D), from the extremes of |BD|, l4 - l1 and
+        l4 + l1 (law of cosines in triangle BCD). 90 deg transmits the crank's torque best;
+        near 0 or 180 deg the linkage is close to a toggle and the links' accelerations,
+        and with them the inertia torque at the shaft, grow steeply."""
+        def angle(bd: float) -> float:
+            c = (self.l2**2 + self.l3**2 - bd**2) / (2.0 * self.l2 * self.l3)
+            return math.degrees(math.acos(min(max(c, -1.0), 1.0)))
+
+        return angle(self.l4 - self.l1), angle(self.l4 + self.l1)
+
     @property
     def frame_vector(self) -> np.ndarray:
         """D - A in the carriage frame, metres."""

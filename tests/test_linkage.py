@@ -261,3 +261,24 @@ def test_fresh_linkage_is_assembled_and_at_rest(x0_m: float) -> None:
         link.step(1e-3)
     # 1 %: once warm, a mechanism held still by the motor carries its weight only.
     assert link.shaft_torque_Nm == pytest.approx(ref.torque(link.crank_angle_rad, 0.0), rel=1e-2)
+
+
+@pytest.mark.parametrize("crank_m", [0.115, 0.155, 0.185])
+def test_transmission_angle_range_against_the_solved_linkage(crank_m: float) -> None:
+    """The closed-form extremes equal the angle at C between C->B and C->D of the solved
+    mechanism over a finely sampled turn (0.05 deg: the sampling of 20 000 crank angles
+    near the extremes, where the angle is stationary); the 115 mm set of the paper's
+    kinematic analysis stays within 43-109 deg, a 185 mm crank on the same links reaches
+    26 deg."""
+    fb = geometry.FourBar(l1=crank_m)
+    s = geometry.solve(fb, np.linspace(0.0, 2.0 * np.pi, 20000))
+    cb = s["B"] - s["C"]
+    cd = s["D"] - s["C"]
+    cos = np.sum(cb * cd, axis=-1) / (np.linalg.norm(cb, axis=-1) * np.linalg.norm(cd, axis=-1))
+    mu = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    lo, hi = fb.transmission_angle_range_deg()
+    assert abs(mu.min() - lo) < 0.05 and abs(mu.max() - hi) < 0.05
+    if crank_m == 0.115:
+        assert 42.0 < lo and hi < 109.0
+    if crank_m == 0.185:
+        assert lo < 26.0
