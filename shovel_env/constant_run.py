@@ -6,7 +6,9 @@
 Uniform soil (``soil_variation=0`` unless given), the knife from before the bin's start to
 the end. Reports the tilled depth of the finished soil columns (mean, SD, 10/50/90 %
 quantiles) away from the two ends of the bin (``EDGE_M`` at the start, where the first
-bite meets a free end face, and at the end wall), the info's pitch, the median and maximum
+bite meets a free end face, and at the end wall), the depth of the top of the firm soil at
+the end over the same columns (``firm_depth_*``, a steel ruler's reading,
+:meth:`shovel_env.coupling.DemBackend.firm_depth_m`), the info's pitch, the median and maximum
 of the per-step peak torque and bending moment, bonds and side ties broken, and the wall
 time per simulated second. The commands that produced the README's soil-regime table use
 ``--env-kwargs soil_params=... side_restraint=...``.
@@ -53,6 +55,9 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
         x = (np.arange(till.n_done) + 0.5) * COLUMN_WIDTH_M
         keep = (x > EDGE_M) & (x < u.sim.bin_length_m - EDGE_M)
         d = depth[keep]
+        xf = (np.arange(u.sim.tillage.n) + 0.5) * COLUMN_WIDTH_M
+        firm = u.sim.firm_depth_m()[(xf > EDGE_M) & (xf < u.sim.bin_length_m - EDGE_M)] * 1e3
+        firm = firm[np.isfinite(firm)]
         sim = u.sim.sim
         side = u.sim.side
         return {
@@ -72,6 +77,10 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
             "depth_sd_mm": float(d.std(ddof=1)) if d.size > 1 else float("nan"),
             "depth_q10_q50_q90_mm": [float(np.percentile(d, q)) for q in (10, 50, 90)]
             if d.size else [],
+            # the top of the firm soil at the end (DemBackend.firm_depth_m, a ruler's view)
+            "firm_depth_mean_mm": float(firm.mean()) if firm.size else float("nan"),
+            "firm_depth_q10_q50_q90_mm": [float(np.percentile(firm, q)) for q in (10, 50, 90)]
+            if firm.size else [],
             "pitch_mm": float(info["pitch_mm"]),
             "torque_step_peak_median_Nm": float(np.median(torque)),
             "torque_step_peak_max_Nm": float(np.max(torque)),

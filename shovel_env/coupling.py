@@ -442,6 +442,25 @@ class DemBackend(_Backend):
         moved = np.hypot(*(sim.positions_m - self.bed_xy).T) > lim
         return moved | (sim.bond_damage >= LOOSE_BOND_DAMAGE)
 
+    def firm_depth_m(self) -> np.ndarray:
+        """Per 10 mm column of the bin, from the particles' current positions: the depth
+        below the original surface of the top of the firm soil, the particles that are not
+        retired and have lost less than LOOSE_BOND_DAMAGE of their bonds (m; NaN where a
+        column holds no firm particle). This is where a steel ruler pushed down through the
+        loose soil would stop, the paper's way of measuring (its Figure 34), read at the
+        moment it is called; a bonded clod lying in the furrow counts as firm."""
+        sim = self.sim
+        xy = sim.positions_m
+        firm = ~sim.retired & (sim.bond_damage < LOOSE_BOND_DAMAGE)
+        n = self.tillage.n
+        col = np.floor(xy[:, 0] / COLUMN_WIDTH_M).astype(np.int64)
+        ok = firm & (col >= 0) & (col < n)
+        top = np.full(n, -np.inf)
+        np.maximum.at(top, col[ok], xy[ok, 1] + sim.radii_m[ok])
+        out = -top
+        out[~np.isfinite(top)] = np.nan
+        return out
+
     def _update_tillage(self) -> None:
         """Deepest loosened particle bottom per column (columns not yet final only)."""
         loose = self.loosened()

@@ -22,6 +22,40 @@ def test_constant_run_reports_a_tilled_short_bin(capsys):
     # pitch: 0.45 m/s * 60 / 140 r/min = 192.9 mm, the drive's set speeds reached (1 %)
     assert res["pitch_mm"] == pytest.approx(0.45 * 60 / 140 * 1e3, rel=0.01)
     assert all(math.isfinite(res[k]) for k in ("torque_step_peak_max_Nm", "wall_s_per_sim_s"))
+    # the ruler's view: the firm soil lies below the original surface, above the floor
+    assert 20.0 < res["firm_depth_mean_mm"] <= 216.0
+    assert len(res["firm_depth_q10_q50_q90_mm"]) == 3
+
+
+def test_firm_depth_reads_where_the_firm_soil_begins():
+    """DemBackend.firm_depth_m: zero on average (within a particle radius) on the fresh
+    bed, whose settled surface seen through 10 mm columns is rough by up to about one and
+    a half diameters (a column may hold only a particle of the second layer); where the top
+    50 mm of some columns are carried away (bonds intact, so still firm, but elsewhere) it
+    reads the top of what is left: at least 50 mm less one radius, and on average within
+    the same roughness of 50 mm; retired particles are not firm."""
+    import gymnasium as gym
+    import numpy as np
+
+    import shovel_env  # noqa: F401
+
+    env = gym.make("ShovelSoil-v0", bin_length_m=1.0, soil_variation=0.0)
+    env.reset(seed=0)
+    b = env.unwrapped.sim
+    r_max = float(b.sim.radii_m.max())
+    d0 = b.firm_depth_m()
+    assert abs(np.mean(d0)) < r_max and np.all(np.abs(d0) < 4 * r_max)
+    pos = b.sim.P  # the kernel's particle array (x, y in its first two columns)
+    x, y = pos[:, 0], pos[:, 1]
+    cut = (x > 0.40) & (x < 0.50) & (y > -0.05)
+    pos[cut, 0] -= 5.0  # carried far behind the bin
+    d = b.firm_depth_m()
+    inner = d[42:48]  # columns 0.42-0.48 m, away from the cut's edges
+    assert np.all((inner > 0.05 - r_max) & (inner < 0.05 + 4 * r_max))
+    assert abs(np.mean(inner) - 0.05) < 2 * r_max
+    np.testing.assert_array_equal(d[10:30], d0[10:30])  # elsewhere untouched
+    b.sim.Q[:, 0] = np.where((x > 0.6) & (x < 0.7), -1, b.sim.Q[:, 0])  # retire a block
+    assert np.all(np.isnan(b.firm_depth_m()[61:69]))  # nothing firm left there
 
 
 def test_constant_run_refuses_a_malformed_env_kwarg():
