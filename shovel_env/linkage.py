@@ -422,8 +422,6 @@ class Linkage:
             raise ValueError(
                 f"points_local_m, forces_N, moments_Nm have {len(p)}, {len(f)}, {len(m)} rows"
             )
-        if not (np.isfinite(p).all() and np.isfinite(f).all() and np.isfinite(m).all()):
-            raise ValueError(f"load {name!r} contains NaN or inf")
         self._hold(name, p, f, m)
 
     def clear_loads(self, name: str | None = None) -> None:
@@ -458,19 +456,28 @@ class Linkage:
         """Hold a validated load under ``name`` and update the resultants."""
         cached = self._reductions.get(name)
         if cached is None or not np.array_equal(cached[0], local):
+            if not np.isfinite(local).all():
+                raise ValueError(f"load {name!r} contains NaN or inf")
             cached = (local.copy(), self._reduction(local))
             self._reductions[name] = cached
         fm = np.concatenate((forces[:, 0], forces[:, 1], moments))
+        if not np.isfinite(fm).all():
+            raise ValueError(f"load {name!r} contains NaN or inf")
         self._load_res[name] = cached[1] @ fm
         self._flatten_loads()
 
     def _flatten_loads(self) -> None:
         """Reduce the held loads to resultants for the rod and the part beyond the gauge."""
-        tot = np.zeros(10)
-        for v in self._load_res.values():
-            tot += v
-        self._res_rod = _Resultant(*(float(x) for x in tot[:5]))
-        self._res_distal = _Resultant(*(float(x) for x in tot[5:]))
+        held = list(self._load_res.values())
+        if len(held) == 1:
+            tot = (held[0] + 0.0).tolist()  # + 0.0: the same -0.0 -> 0.0 as a sum from zeros
+        else:
+            acc = np.zeros(10)
+            for v in held:
+                acc += v
+            tot = acc.tolist()
+        self._res_rod = _Resultant(*tot[:5])
+        self._res_distal = _Resultant(*tot[5:])
 
     def _world_to_rod(self, p: np.ndarray) -> np.ndarray:
         b = self.rod

@@ -10,7 +10,11 @@ counted afterwards in serial (:func:`soil.step.count_breaks`). Tools, neighbour-
 rebuilds, the activity lists and sleeping stay serial.
 
 Deterministic: for a given thread count the chunk boundaries and every summation order are
-fixed, so the same seed gives bit-identical results run after run. The sums are grouped
+fixed, so the same seed gives bit-identical results run after run, with one caveat
+(measured, session 5): a process that compiles this kernel and one that loads it from
+numba's cache can differ at round-off level (the fastmath code is generated differently
+once the serial helpers it calls come from the cache), so compare two-thread runs made
+with the same cache state. Serial runs are unaffected. The sums are grouped
 differently from the serial kernel (per chunk, then across chunks), so results with two
 threads differ from the serial ones at round-off level (and, the flow being chaotic, the
 trajectories then drift apart like any two runs with a perturbation). Three parallel

@@ -546,9 +546,12 @@ class SoilSim:
             a = np.asarray(arr, dtype=np.float64)
             if a.shape != (nt, 3):
                 raise ValueError(f"{name} has shape {a.shape}, must be ({nt}, 3)")
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"{name}={a.tolist()} must be finite (no NaN or inf)")
             q[:, col : col + 3] = a
+        if not np.isfinite(q).all():  # one check for both (it sits in the env's inner loop)
+            for name, col in (("poses", 0), ("velocities", 3)):
+                a = q[:, col : col + 3]
+                if not np.isfinite(a).all():
+                    raise ValueError(f"{name}={a.tolist()} must be finite (no NaN or inf)")
         nsub = max(1, math.ceil(duration_s / self.dt_s - 1e-9))
         dt = duration_s / nsub
         self.tool_q[:] = q
