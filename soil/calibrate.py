@@ -292,15 +292,37 @@ def main(argv: list[str] | None = None) -> int:
                     help="tiny samples and short runs (checks the plumbing, not the physics)")
     ap.add_argument("--dt-s", default="default",
                     help="restitution: 'default', 'stable' or a time step in seconds")
+    ap.add_argument("--param", nargs="*", default=None, metavar="FIELD=VALUE",
+                    help="override soil.SoilParams fields of the set (numbers), e.g. "
+                         "bond_kn_Pa_m=8.16e7 (an exploration)")
+    ap.add_argument("--max-strain", type=float, default=0.08,
+                    help="ucs: axial strain at which the test stops (0 < s <= 0.5)")
     a = ap.parse_args(argv)
     p = get_params(a.params)
+    over = {}
+    for item in a.param or []:
+        k, sep, v = item.partition("=")
+        try:
+            over[k] = float(v)
+        except ValueError:
+            ap.error(f"--param {item!r} must look like FIELD=NUMBER")
+        if not sep:
+            ap.error(f"--param {item!r} must look like FIELD=NUMBER")
+    if over:
+        try:
+            p = p.replace(**over)
+        except (TypeError, ValueError) as exc:
+            ap.error(f"--param: {exc}")
+    if not 0.0 < a.max_strain <= 0.5:
+        ap.error(f"--max-strain {a.max_strain!r} must be in (0, 0.5]")
     t0 = time.perf_counter()
     if a.test == "direct-shear":
         kw = dict(w=0.1, h=0.06, distance=0.003) if a.quick else {}
         stresses = (100.0, 400.0) if a.quick else NORMAL_STRESSES_KPA
         out = direct_shear(p, seeds=tuple(range(a.seeds)), stresses=stresses, **kw)
     elif a.test == "ucs":
-        out = ucs(p, w=0.08, h=0.12, max_strain=0.01) if a.quick else ucs(p)
+        out = (ucs(p, w=0.08, h=0.12, max_strain=0.01) if a.quick
+               else ucs(p, max_strain=a.max_strain))
     elif a.test == "restitution":
         if a.dt_s in ("default", "stable"):
             dt = None if a.dt_s == "default" else "stable"

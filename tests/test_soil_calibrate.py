@@ -38,6 +38,24 @@ def test_ucs_and_repose_json_structure():
     assert "angle_deg" in rp and rp["params"] == "paper_table3"
 
 
+def test_param_overrides_and_max_strain_are_checked(capsys):
+    """--param FIELD=NUMBER changes the set (the bond strength halves the quick sample's
+    peak stress no further than to zero, and a field that does not exist, a value that is
+    not a number, or a strain limit out of (0, 0.5] is refused naming the argument)."""
+    from soil.calibrate import main
+
+    base = run_cmd("ucs", "--quick", "--params", "paper_table3")
+    weak = run_cmd("ucs", "--quick", "--params", "paper_table3", "--param",
+                   "bond_kn_Pa_m=2.04e7")
+    assert weak["peak_stress_kPa"] < base["peak_stress_kPa"]  # softer bonds, less stress
+    for bad, word in ((["--param", "no_such_field=1"], "no_such_field"),
+                      (["--param", "bond_kn_Pa_m=stiff"], "bond_kn_Pa_m=stiff"),
+                      (["--max-strain", "0.9"], "--max-strain")):
+        with pytest.raises(SystemExit):
+            main(["ucs", "--quick", *bad])
+        assert word in capsys.readouterr().err
+
+
 def test_restitution_command_default_and_stable_steps():
     d = run_cmd("restitution", "--quick", "--params", "paper_table3")
     s = run_cmd("restitution", "--quick", "--params", "paper_table3", "--dt-s", "stable")
