@@ -120,8 +120,12 @@ class ShovelSoilEnv(gym.Env):
 
     **Arguments**: ``crank_length_mm`` (155), ``shovel_length_mm`` (185), ``shovel_shape``
     (``"pointed_straight"``; one of ``shovel_env.shapes.SHAPES``), ``working_depth_mm``
-    (100), ``backend`` (``"dem"`` or ``"regression"``), ``forward_speed_range_mps``
-    ((0.1, 0.45)), ``shaft_speed_range_rpm`` ((65, 165)), ``soil_params``
+    (100), ``rod_length_mm``, ``rocker_length_mm``, ``frame_length_mm``,
+    ``extension_length_mm`` (235, 300, 320, 350: l2..l5 of the paper's kinematic-analysis
+    set, 150-500 mm each, a Grashof crank-rocker with the crank shortest; the frame's
+    direction stays the one chosen for that set, :mod:`shovel_env.geometry`), ``backend``
+    (``"dem"`` or ``"regression"``), ``forward_speed_range_mps`` ((0.1, 0.45)),
+    ``shaft_speed_range_rpm`` ((65, 165)), ``soil_params``
     (``"paper_table3"``, the paper's EDEM set; ``"sandy_clay_loam"`` is the set calibrated on
     the direct shear, too brittle for cutting: docs/soil.md; or a :class:`soil.SoilParams`,
     e.g. ``soil.get_params("paper_table3", radius_m=0.005, bonding_radius_m=0.00535)``),
@@ -153,6 +157,10 @@ class ShovelSoilEnv(gym.Env):
         shovel_length_mm: float = 185.0,
         shovel_shape: str = "pointed_straight",
         working_depth_mm: float = 100.0,
+        rod_length_mm: float = 235.0,
+        rocker_length_mm: float = 300.0,
+        frame_length_mm: float = 320.0,
+        extension_length_mm: float = 350.0,
         backend: str = "dem",
         forward_speed_range_mps: tuple[float, float] = MACHINE_FORWARD_MPS,
         shaft_speed_range_rpm: tuple[float, float] = MACHINE_SHAFT_RPM,
@@ -200,6 +208,10 @@ class ShovelSoilEnv(gym.Env):
             shovel_length_mm=shovel_length_mm,
             shovel_shape=shovel_shape,
             working_depth_mm=working_depth_mm,
+            rod_length_mm=rod_length_mm,
+            rocker_length_mm=rocker_length_mm,
+            frame_length_mm=frame_length_mm,
+            extension_length_mm=extension_length_mm,
         )
         drive = DriveResponse()
         if backend == "dem":

@@ -158,17 +158,33 @@ class Settings:
     table6_runs: tuple[int, ...]
     dense_runs: int
     dense_seed: int = 20240868
+    #: Other link lengths for every episode, as sorted (name, mm) items (empty: the
+    #: env's defaults, the paper's kinematic set); see LINK_ARGS.
+    links: tuple[tuple[str, float], ...] = ()
 
 
-def settings(quick: bool, seeds: int | None, dense_runs: int | None) -> Settings:
-    """The run sizes: full (3 seeds, 3.5 m bins, 1 + 4 turns, 8 runs, 40 dense) or quick."""
+#: The env arguments ``--links`` may set (mm): the four-bar's links other than the crank.
+LINK_ARGS = ("rod_length_mm", "rocker_length_mm", "frame_length_mm", "extension_length_mm")
+
+
+def settings(quick: bool, seeds: int | None, dense_runs: int | None,
+             links: dict[str, float] | None = None) -> Settings:
+    """The run sizes: full (3 seeds, 3.5 m bins, 1 + 4 turns, 8 runs, 40 dense) or quick;
+    ``links`` (names of LINK_ARGS to mm) for every episode."""
+    for k, v in (links or {}).items():
+        if k not in LINK_ARGS:
+            raise ValueError(f"--links {k} is not a link length; allowed: {', '.join(LINK_ARGS)}")
+        if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise ValueError(f"--links {k}={v!r} must be a number of mm")
+    lk = tuple(sorted((k, float(v)) for k, v in (links or {}).items()))
     if seeds is not None and (not isinstance(seeds, int) or seeds < 1):
         raise ValueError(f"--seeds = {seeds!r} must be an integer >= 1")
     if dense_runs is not None and (not isinstance(dense_runs, int) or dense_runs < 1):
         raise ValueError(f"--dense-runs = {dense_runs!r} must be an integer >= 1")
     if quick:
-        return Settings(True, seeds or 1, 1.2, 0.8, 1, 1, (2, 7), dense_runs or 4)
-    return Settings(False, seeds or 3, 3.5, 3.5, 1, 4, tuple(range(1, 9)), dense_runs or 40)
+        return Settings(True, seeds or 1, 1.2, 0.8, 1, 1, (2, 7), dense_runs or 4, links=lk)
+    return Settings(False, seeds or 3, 3.5, 3.5, 1, 4, tuple(range(1, 9)), dense_runs or 40,
+                    links=lk)
 
 
 # ----------------------------------------------------------------------------- running
@@ -217,8 +233,10 @@ def run_episode(
     warmup_turns: int,
     measure_turns: int,
     whole_bin: bool = False,
+    links: dict[str, float] | None = None,
 ) -> Episode:
-    """One DEM episode at constant set-points (m/s, r/min) with ``design`` (env kwargs).
+    """One DEM episode at constant set-points (m/s, r/min) with ``design`` (env kwargs) and
+    the link lengths ``links`` (env kwargs, mm; None: the env's defaults).
 
     Runs until ``warmup_turns + measure_turns`` crank turns after the knife's entry are
     done (or, with ``whole_bin``, until the bin is tilled); loads from ``info``, per-bite
@@ -236,6 +254,7 @@ def run_episode(
         bin_length_m=bin_length_m,
         bed_seed=int(seed),
         **design,
+        **(links or {}),
     )
     u = env.unwrapped
     sim = u.sim
@@ -581,9 +600,10 @@ def episode_specs(cfg: Settings) -> list[tuple]:
 
 def _spec_task(args: tuple) -> tuple[tuple, Episode]:
     """Worker: one validation episode from its spec (see :func:`episode_specs`)."""
-    spec, warmup, measure = args
+    spec, warmup, measure, links = args
     v, n, design, seed, bin_m, whole = spec
-    return spec, run_episode(v, n, dict(design), seed, bin_m, warmup, measure, whole_bin=whole)
+    return spec, run_episode(v, n, dict(design), seed, bin_m, warmup, measure, whole_bin=whole,
+                             links=links)
 
 
 def validate(cfg: Settings, progress: Progress | None = None,
@@ -600,10 +620,12 @@ def validate(cfg: Settings, progress: Progress | None = None,
     traces: dict[str, Any] = {}
     totals = dict(episodes=0, sim_s=0.0, wall_s=0.0, outside_pool=0)
     done: dict[tuple, Episode] = {}
+    links = dict(cfg.links)
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ValueError(f"jobs = {jobs!r} must be an integer >= 1")
     if jobs > 1:
-        tasks = [(sp, cfg.warmup_turns, cfg.measure_turns) for sp in episode_specs(cfg)]
+        tasks = [(sp, cfg.warmup_turns, cfg.measure_turns, links)
+                 for sp in episode_specs(cfg)]
         for sp, ep in pool_map(_spec_task, tasks, jobs):
             done[sp] = ep
             prog.update(f"v {sp[0]:g} N {sp[1]:g} seed {sp[3]}")
@@ -615,7 +637,7 @@ def validate(cfg: Settings, progress: Progress | None = None,
             ep = done.pop(spec)
         else:
             ep = run_episode(v, n, design, seed, bin_m, cfg.warmup_turns, cfg.measure_turns,
-                             **kw)
+                             links=links, **kw)
             prog.update(label)
             totals["outside_pool"] += jobs > 1
         totals["episodes"] += 1
@@ -650,7 +672,7 @@ def validate(cfg: Settings, progress: Progress | None = None,
             torque_bite_peak_smoothed=mean_sd([e.torque_bite_peak_smoothed for e in eps]),
             bending_bite_peak_smoothed=mean_sd([e.bending_bite_peak_smoothed for e in eps]),
             torque_no_soil=linkage_torque_no_soil(p["forward_mps"], p["shaft_rpm"],
-                                                  FIELD_DESIGN),
+                                                  {**FIELD_DESIGN, **links}),
             entry_time_s=[e.entry_time_s for e in eps],
             window_s=[list(e.window_s) for e in eps],
             wall_s=[e.wall_s for e in eps],
@@ -851,7 +873,7 @@ def validate(cfg: Settings, progress: Progress | None = None,
             seeds=cfg.seeds,
             settings={k: v for k, v in cfg.__dict__.items()},
             env=dict(backend="dem", soil_variation=0.0, soil_params=DEFAULT_SOIL_PARAMS,
-                     side_restraint=True),
+                     side_restraint=True, **links),
             paper="Gao, Jin, Ai, Sensors 2024, 24, 868",
             load_statistic=PAPER_LOAD_STATISTIC,
             load_statistic_note=(
@@ -922,6 +944,12 @@ def _pct(x: Any) -> str:
     return "-" if x is None else f"{100 * x:+.1f} %"
 
 
+def _links_arg(meta: dict[str, Any]) -> str:
+    """The ``--links`` part of the report's command line ("" for the default links)."""
+    items = [(k, meta["env"][k]) for k in LINK_ARGS if k in meta["env"]]
+    return (" --links " + " ".join(f"{k}={v:g}" for k, v in items)) if items else ""
+
+
 def markdown(report: dict[str, Any]) -> str:
     """The human-readable report."""
     m = report["meta"]
@@ -931,7 +959,7 @@ def markdown(report: dict[str, Any]) -> str:
         f"{'QUICK RUN (reduced sizes, not the validation)' if m['quick'] else 'Full run'}: "
         f"{m['seeds']} seed(s) per point, wall time {m['wall_time_s']:.0f} s. "
         f"Command: `python -m shovel_env.validate {'--quick ' if m['quick'] else ''}"
-        f"--seeds {m['seeds']} --out DIR`.",
+        f"--seeds {m['seeds']} --out DIR{_links_arg(m)}`.",
         "",
         "Nothing is fitted to field data; every value below is a prediction. Paper "
         f"load statistic: **{m['load_statistic']}** ({m['load_statistic_note']}).",
@@ -1195,9 +1223,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--json-only", action="store_true", help="write report.json only")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    ap.add_argument("--links", nargs="*", default=None, metavar="NAME=MM",
+                    help=f"other link lengths for every episode ({', '.join(LINK_ARGS)}; "
+                         "default: the env's, the paper's kinematic set)")
     args = ap.parse_args(argv)
+    links = {}
+    for item in args.links or []:
+        k, sep, v = item.partition("=")
+        try:
+            links[k] = float(v)
+        except ValueError:
+            ap.error(f"--links {item!r} must look like NAME=MM")
+        if not sep:
+            ap.error(f"--links {item!r} must look like NAME=MM")
     try:
-        cfg = settings(args.quick, args.seeds, args.dense_runs)
+        cfg = settings(args.quick, args.seeds, args.dense_runs, links)
     except ValueError as exc:
         ap.error(str(exc))
     out = Path(args.out)

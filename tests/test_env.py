@@ -236,6 +236,8 @@ def test_bad_actions() -> None:
         (dict(forward_speed_range_mps=(0.05, 0.45)), "forward_speed_range_mps"),
         (dict(shaft_speed_range_rpm=(65, 200)), "shaft_speed_range_rpm"),
         (dict(crank_length_mm=300), "crank_length_mm"),
+        (dict(rod_length_mm=600), "rod_length_mm"),
+        (dict(rocker_length_mm=160, frame_length_mm=480), "not Grashof"),
         (dict(control_dt_s=0.1005), "control_dt_s"),
     ],
 )
@@ -542,3 +544,27 @@ def test_soil_is_retired_only_beyond_the_tools_reach(design) -> None:
     assert observed > reach - 0.05  # and is nearly attained (the bound is not loose)
     assert be.sim.retire_margin_m >= reach + RETIRE_CLEARANCE_M - 1e-12
     assert be.sim.retire_margin_m >= 1.0
+
+
+def test_link_lengths_reach_the_linkage_and_change_its_inertia_torque() -> None:
+    """The four-bar's other links are env arguments (defaults: the paper's kinematic set).
+    Scaling them with the crank (x155/115, the kinematic set's proportions at the paper's
+    155 mm crank) takes the four-bar away from the toggle: the no-soil shaft torque peak at
+    140 r/min falls (reference: tests/reference_mechanism.py agrees with the linkage to 2 %,
+    tests/test_linkage.py; here only the direction and the plumbing are checked)."""
+    from shovel_env import geometry
+    from shovel_env.validate import linkage_torque_no_soil
+
+    k = 155.0 / 115.0
+    scaled = dict(rod_length_mm=235.0 * k, rocker_length_mm=300.0 * k,
+                  frame_length_mm=320.0 * k, extension_length_mm=350.0 * k)
+    env = gym.make("ShovelSoil-v0", backend="regression", **scaled)
+    fb = env.unwrapped.sim.link.fourbar
+    assert fb.l2 == pytest.approx(0.235 * k) and fb.l5 == pytest.approx(0.350 * k)
+    lo, hi = fb.transmission_angle_range_deg()
+    ref = geometry.FourBar(l1=0.115).transmission_angle_range_deg()
+    assert lo == pytest.approx(ref[0], abs=1e-9) and hi == pytest.approx(ref[1], abs=1e-9)
+    design = dict(crank_length_mm=155, shovel_length_mm=185)
+    base = linkage_torque_no_soil(0.3, 140.0, design)["peak_Nm"]
+    wide = linkage_torque_no_soil(0.3, 140.0, {**design, **scaled})["peak_Nm"]
+    assert wide < 0.9 * base

@@ -137,6 +137,8 @@ def test_latin_hypercube_covers_ranges() -> None:
         (["--dense-runs", "0"], "--dense-runs"),
         (["--seeds", "x"], "--seeds"),
         (["--bogus"], "--bogus"),
+        (["--links", "crank_length_mm=120"], "crank_length_mm"),
+        (["--links", "rod_length_mm=long"], "rod_length_mm=long"),
     ],
 )
 def test_bad_arguments(
@@ -156,3 +158,29 @@ def test_smoothed_peaks_are_below_the_raw_ones(quick: tuple[dict[str, Any], Path
             sm = p[f"{q}_bite_peak_smoothed"]["mean"]
             assert 0.0 < sm <= p[q]["ours"] * (1 + 1e-12), (name, q)
         assert p["torque_no_soil"]["peak_Nm"] > p["torque_no_soil"]["mean_abs_Nm"] > 0.0
+
+
+def test_links_reach_every_episode_and_the_report(monkeypatch: pytest.MonkeyPatch) -> None:
+    """--links passes the link lengths to every episode (in process and to the workers'
+    task tuples) and into the report's env and command line."""
+    seen = []
+
+    class Seen(Exception):
+        pass
+
+    def fake(v, n, design, seed, bin_m, warmup, measure, whole_bin=False, links=None):
+        seen.append(links)
+        raise Seen  # the first episode is enough
+
+    cfg = validate.settings(True, 1, 1, {"rod_length_mm": 316.7})
+    assert cfg.links == (("rod_length_mm", 316.7),)
+    monkeypatch.setattr(validate, "run_episode", fake)
+    with pytest.raises(Seen):
+        validate.validate(cfg)
+    task = (validate.episode_specs(cfg)[0], 1, 1, dict(cfg.links))
+    with pytest.raises(Seen):
+        validate._spec_task(task)  # what a worker process runs
+    assert seen == [{"rod_length_mm": 316.7}] * 2
+    meta = {"env": {"rod_length_mm": 316.7}}
+    assert validate._links_arg(meta) == " --links rod_length_mm=316.7"
+    assert validate._links_arg({"env": {}}) == ""
