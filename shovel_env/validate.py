@@ -1227,16 +1227,10 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"other link lengths for every episode ({', '.join(LINK_ARGS)}; "
                          "default: the env's, the paper's kinematic set)")
     args = ap.parse_args(argv)
-    links = {}
-    for item in args.links or []:
-        k, sep, v = item.partition("=")
-        try:
-            links[k] = float(v)
-        except ValueError:
-            ap.error(f"--links {item!r} must look like NAME=MM")
-        if not sep:
-            ap.error(f"--links {item!r} must look like NAME=MM")
+    from soil.calibrate import number_items
+
     try:
+        links = number_items(args.links, "--links", "NAME")
         cfg = settings(args.quick, args.seeds, args.dense_runs, links)
     except ValueError as exc:
         ap.error(str(exc))

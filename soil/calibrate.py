@@ -281,6 +281,21 @@ def restitution(params: SoilParams, dt_s: float | str | None = None,
     return out
 
 
+def number_items(items: list[str] | None, flag: str, key: str) -> dict[str, float]:
+    """``NAME=NUMBER`` command-line items to a dict; a malformed one raises ValueError
+    naming ``flag`` and the item (``key`` is what the name stands for, for the message)."""
+    out: dict[str, float] = {}
+    for item in items or []:
+        k, sep, v = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[k] = float(v)
+        except ValueError:
+            raise ValueError(f"{flag} {item!r} must look like {key}=NUMBER") from None
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m soil.calibrate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -299,15 +314,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="ucs: axial strain at which the test stops (0 < s <= 0.5)")
     a = ap.parse_args(argv)
     p = get_params(a.params)
-    over = {}
-    for item in a.param or []:
-        k, sep, v = item.partition("=")
-        try:
-            over[k] = float(v)
-        except ValueError:
-            ap.error(f"--param {item!r} must look like FIELD=NUMBER")
-        if not sep:
-            ap.error(f"--param {item!r} must look like FIELD=NUMBER")
+    try:
+        over = number_items(a.param, "--param", "FIELD")
+    except ValueError as exc:
+        ap.error(str(exc))
     if over:
         try:
             p = p.replace(**over)
