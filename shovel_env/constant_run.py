@@ -51,12 +51,10 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
             bending.append(info["bending_moment_peak_Nm"])
         wall = time.perf_counter() - t0
         till = u.sim.tillage
-        depth = till.depth_m[: till.n_done] * 1e3
-        x = (np.arange(till.n_done) + 0.5) * COLUMN_WIDTH_M
-        keep = (x > EDGE_M) & (x < u.sim.bin_length_m - EDGE_M)
-        d = depth[keep]
-        xf = (np.arange(u.sim.tillage.n) + 0.5) * COLUMN_WIDTH_M
-        firm = u.sim.firm_depth_m()[(xf > EDGE_M) & (xf < u.sim.bin_length_m - EDGE_M)] * 1e3
+        x = (np.arange(till.n) + 0.5) * COLUMN_WIDTH_M
+        inner = (x > EDGE_M) & (x < u.sim.bin_length_m - EDGE_M)  # columns away from the ends
+        d = till.depth_m[: till.n_done][inner[: till.n_done]] * 1e3
+        firm = u.sim.firm_depth_m()[inner] * 1e3
         firm = firm[np.isfinite(firm)]
         sim = u.sim.sim
         side = u.sim.side

@@ -468,14 +468,10 @@ class Linkage:
 
     def _flatten_loads(self) -> None:
         """Reduce the held loads to resultants for the rod and the part beyond the gauge."""
-        held = list(self._load_res.values())
-        if len(held) == 1:
-            tot = (held[0] + 0.0).tolist()  # + 0.0: the same -0.0 -> 0.0 as a sum from zeros
-        else:
-            acc = np.zeros(10)
-            for v in held:
-                acc += v
-            tot = acc.tolist()
+        acc = np.zeros(10)
+        for v in self._load_res.values():
+            acc += v
+        tot = acc.tolist()
         self._res_rod = _Resultant(*tot[:5])
         self._res_distal = _Resultant(*tot[5:])
 
