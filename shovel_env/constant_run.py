@@ -9,8 +9,10 @@ quantiles) away from the two ends of the bin (``EDGE_M`` at the start, where the
 bite meets a free end face, and at the end wall), the depth of the top of the firm soil at
 the end over the same columns (``firm_depth_*``, a steel ruler's reading,
 :meth:`shovel_env.coupling.DemBackend.firm_depth_m`), the info's pitch, the median and maximum
-of the per-step peak torque and bending moment, bonds and side ties broken, and the wall
-time per simulated second. The commands that produced the README's soil-regime table use
+of the per-step peak torque and bending moment, bonds and side ties broken, the wall
+time per simulated second, and the correlation of the tilled depth between columns one
+bite pitch apart (``depth_corr_at_pitch``, :func:`lag_correlation`: does a deep bite leave
+the next one deep?). The commands that produced the README's soil-regime table use
 ``--env-kwargs soil_params=... side_restraint=...``.
 """
 
@@ -26,6 +28,18 @@ from shovel_env._io import constant_episode_parser, parse_env_kwargs, print_resu
 
 #: Soil columns this close to either end of the bin are left out of the depth statistics (m).
 EDGE_M = 0.4
+
+
+def lag_correlation(depth: np.ndarray, lag: int) -> float:
+    """Pearson correlation between ``depth[i]`` and ``depth[i + lag]`` over a row of
+    columns (NaN if fewer than 3 pairs or either side is constant)."""
+    d = np.asarray(depth, dtype=float)
+    if not (isinstance(lag, (int, np.integer)) and lag >= 0):
+        raise ValueError(f"lag = {lag!r} must be an integer >= 0 (columns)")
+    a, b = d[lag:], d[: d.size - lag]
+    if a.size < 3 or np.std(a) == 0 or np.std(b) == 0:
+        return float("nan")
+    return float(np.corrcoef(a, b)[0, 1])
 
 
 def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
@@ -80,6 +94,8 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
             "firm_depth_q10_q50_q90_mm": [float(np.percentile(firm, q)) for q in (10, 50, 90)]
             if firm.size else [],
             "pitch_mm": float(info["pitch_mm"]),
+            "depth_corr_at_pitch": lag_correlation(
+                d, int(round(info["pitch_mm"] * 1e-3 / COLUMN_WIDTH_M))),
             "torque_step_peak_median_Nm": float(np.median(torque)),
             "torque_step_peak_max_Nm": float(np.max(torque)),
             "bending_step_peak_median_Nm": float(np.median(bending)),

@@ -25,6 +25,25 @@ def test_constant_run_reports_a_tilled_short_bin(capsys):
     # the ruler's view: the firm soil lies below the original surface, above the floor
     assert 20.0 < res["firm_depth_mean_mm"] <= 216.0
     assert len(res["firm_depth_q10_q50_q90_mm"]) == 3
+    # 20 columns, one pitch = 19 columns: a single pair, too few for a correlation
+    assert math.isnan(res["depth_corr_at_pitch"])
+
+
+def test_lag_correlation_against_known_rows():
+    """A row periodic with the lag correlates fully with itself one period on, and its
+    negative half a period on; white noise hardly at all (|r| < 0.1: for 2000 samples the
+    sampling SD of r is 1/sqrt(2000) = 0.022, so 0.1 is more than four of them)."""
+    import numpy as np
+
+    x = np.arange(400)
+    row = np.sin(2 * np.pi * x / 20)
+    assert constant_run.lag_correlation(row, 20) == pytest.approx(1.0, abs=1e-12)
+    assert constant_run.lag_correlation(row, 10) == pytest.approx(-1.0, abs=1e-12)
+    noise = np.random.default_rng(0).normal(size=2000)
+    assert abs(constant_run.lag_correlation(noise, 19)) < 0.1
+    assert math.isnan(constant_run.lag_correlation(row[:21], 19))  # two pairs only
+    with pytest.raises(ValueError, match="lag"):
+        constant_run.lag_correlation(row, -1)
 
 
 def test_firm_depth_reads_where_the_firm_soil_begins():

@@ -28,3 +28,33 @@ def test_deep_soil_reports_the_tilled_deep_particles(capsys):
 def test_deep_soil_refuses_a_non_positive_depth():
     with pytest.raises(ValueError, match="below_mm"):
         deep_soil.run(below_mm=0.0, env_kwargs={"bin_length_m": 1.0})
+
+
+def test_bond_breaks_reports_where_the_deep_bonds_break(capsys):
+    """The --breaks report on a short bin: counts add up, shares are shares, the tip was
+    within its reach (the 100 mm working depth, 1 mm for the loop closure) and the deep
+    bonds lie below it by construction (their midpoint deeper than 110 mm, the tip at most
+    101 mm)."""
+    deep_soil.main(["--json", "--breaks", "--below-mm", "110",
+                    "--env-kwargs", "bin_length_m=1.5"])
+    res = json.loads(capsys.readouterr().out)
+    assert res["terminated"]
+    assert 0 < res["deep_bonds_broken"] <= min(res["deep_bonds"], res["bonds_broken"])
+    assert res["bonds_broken"] <= res["bonds"]
+    for key in ("deep_tension_share", "deep_tip_moving_down_share"):
+        assert 0.0 <= res[key] <= 1.0
+    q = res["deep_tip_depth_mm_q10_q50_q90"]
+    assert q[0] <= q[1] <= q[2] <= 101.0
+    below = res["deep_below_tip_mm_q10_q50_q90"]
+    assert below[0] <= below[1] <= below[2] and below[0] > 110.0 - 101.0
+    assert all(math.isfinite(v) for v in res["deep_tip_vx_vy_mps_median"])
+
+
+def test_frames_draws_a_png_and_refuses_bad_times(tmp_path):
+    out = tmp_path / "f.png"
+    deep_soil.frames(str(out), [1200, 1210], env_kwargs={"bin_length_m": 1.0})
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for bad in ([], [0], [20, 10]):
+        with pytest.raises(ValueError, match="times_ms"):
+            deep_soil.frames(str(tmp_path / "g.png"), bad, env_kwargs={"bin_length_m": 1.0})
+    assert not (tmp_path / "g.png").exists()
