@@ -1,4 +1,4 @@
-"""Benchmark: ``python -m soil.bench [--json] [--duration S] [--params NAME]``.
+"""Benchmark: ``python -m soil.bench [--json] [--duration S] [--params NAME] [--env-soil]``.
 
 The default bonded bed (``sandy_clay_loam``, or the set ``--params`` names; 3.5 x 0.2 m,
 seed 0) with one knife
@@ -7,6 +7,13 @@ on a crank circle of radius 0.15 m at 165 r/min (tip speed ~2.6 m/s) about a cen
 0.17 m above the surface advancing at 0.3 m/s, starting at the top of the circle (knife
 out of the soil): it dips ~0.16 m deep once per turn. One :meth:`SoilSim.advance` call
 per 1 ms multibody step.
+
+``--env-soil`` runs the soil as the env runs it (``shovel_env``'s DEM backend): the
+``paper_table3`` bed held by the side restraint (``SideRestraint`` defaults, a 150 mm strip,
+the knife's width), the floor as the only wall and the DEM step at the bed's stability
+limit (``dt_s="stable"``), under the same knife motion (which dips deeper and turns faster
+than the env's default knife at 0.45 m/s and 140 r/min). The pymunk baseline then uses that
+bed and step.
 
 ``threads=2`` runs the parallel driver (:mod:`soil.par`); its barriers make it very sensitive
 to other processes on the same cores, so the load averages at the start and the end are
@@ -37,7 +44,7 @@ import numpy as np
 from . import layout as L
 from .bed import build_bed
 from .params import get_params, param_set_names
-from .sim import SoilSim
+from .sim import SideRestraint, SoilSim
 from .step import (
     bond_forces,
     kick,
@@ -46,6 +53,7 @@ from .step import (
     place_tools,
     rebuild,
     refresh_active,
+    side_forces,
     sleep_update,
     tool_forces,
     wall_forces,
@@ -68,8 +76,14 @@ def crank_pose(t: float) -> tuple[np.ndarray, np.ndarray]:
     return pose, vel
 
 
-def run_cut(bed, duration_s: float, sleep: bool, threads: int) -> dict:
-    sim = SoilSim(bed, tools=[Tool(**KNIFE)], sleep=sleep, threads=threads)
+#: SoilSim arguments of ``--env-soil`` beyond the bed (the env's DEM backend's choices).
+ENV_SOIL = dict(side=SideRestraint(strip_width_m=0.15), walls=("floor",), dt_s="stable")
+
+
+def run_cut(bed, duration_s: float, sleep: bool, threads: int, sim_kw: dict | None = None
+            ) -> dict:
+    """One cut of ``duration_s`` simulated seconds; wall and CPU time and rates."""
+    sim = SoilSim(bed, tools=[Tool(**KNIFE)], sleep=sleep, threads=threads, **(sim_kw or {}))
     n = int(round(duration_s / STEP_S))
     awake = 0
     nsub = 0
@@ -119,9 +133,10 @@ def setup_times(bed, repeats: int = 5) -> dict:
             "reset_new_variation_s": float(np.median(resv))}
 
 
-def profile_split(bed, duration_s: float) -> dict:
-    """Seconds per phase for a cut with sleeping on, phases driven from Python."""
-    sim = SoilSim(bed, tools=[Tool(**KNIFE)], sleep=True, threads=1)
+def profile_split(bed, duration_s: float, sim_kw: dict | None = None) -> dict:
+    """Seconds per phase for a cut with sleeping on, phases driven from Python (the side
+    restraint, where there is one, counted with the tools and walls)."""
+    sim = SoilSim(bed, tools=[Tool(**KNIFE)], sleep=True, threads=1, **(sim_kw or {}))
     P, Q, cnt, prm = sim.P, sim.Q, sim.cnt, sim.prm
     dt = sim.dt_s
     half_skin2 = (0.5 * prm[L.P_SKIN]) ** 2
@@ -176,8 +191,11 @@ def profile_split(bed, duration_s: float) -> dict:
             tool_forces(P, Q, sim.seg, sim.seg_i, sim.segw, sim.th_t, sim.th_r, sim.seg_load,
                         prm, sim.cell_start, sim.cell_list, h, cnt)
             wall_forces(P, sim.wall_h, sim.act_p, cnt[L.C_NACT_P], prm, h)
-            tot["tools_walls"] += pc() - t
             calls["tools_walls"] += 2
+            if sim.side.shape[0] > 0:
+                side_forces(P, sim.side, sim.act_p, cnt[L.C_NACT_P], cnt)
+                calls["tools_walls"] += 1
+            tot["tools_walls"] += pc() - t
             t = pc()
             kick(P, sim.act_p, cnt[L.C_NACT_P], h, 0.0)
             tot["integration"] += pc() - t
@@ -267,35 +285,42 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--params", default="sandy_clay_loam", choices=param_set_names(),
                     help="parameter set of the bed (the env runs paper_table3)")
+    ap.add_argument("--env-soil", action="store_true",
+                    help="the env's soil: paper_table3, side restraint, floor only, "
+                         "stable DEM step (implies --params paper_table3)")
     a = ap.parse_args(argv)
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
-    p = get_params(a.params)
+    if a.env_soil and a.params not in ("sandy_clay_loam", "paper_table3"):
+        ap.error(f"--env-soil runs paper_table3, not --params {a.params}")
+    p = get_params("paper_table3" if a.env_soil else a.params)
+    sim_kw = ENV_SOIL if a.env_soil else {}
     t = time.perf_counter()
     bed = build_bed(p, length_m=3.5, depth_m=0.2, seed=0, verbose=True)
     log(f"[bench] bed {bed.n_particles} particles, {bed.n_bonds} bonds "
         f"({'cache' if bed.from_cache else 'built'}, {time.perf_counter() - t:.1f} s)")
     load0 = os.getloadavg()
-    run_cut(bed, 0.01, True, 1)  # compile / warm up
-    run_cut(bed, 0.01, True, 2)  # the parallel driver too (compiled on first use)
+    run_cut(bed, 0.01, True, 1, sim_kw)  # compile / warm up
+    run_cut(bed, 0.01, True, 2, sim_kw)  # the parallel driver too (compiled on first use)
     setup = setup_times(bed)
     log(f"[bench] setup {setup}")
     runs = {}
     for label, sleep, th in (("sleep_1t", True, 1), ("sleep_2t", True, 2), ("awake_1t", False, 1),
                              ("awake_2t", False, 2)):
         dur = a.duration if sleep else min(a.duration, 0.3)
-        rs = [run_cut(bed, dur, sleep, th) for _ in range(a.repeats)]
+        rs = [run_cut(bed, dur, sleep, th, sim_kw) for _ in range(a.repeats)]
         med = {k: float(np.median([r[k] for r in rs])) for k in rs[0]}
         runs[label] = med
         log(f"[bench] {label}: {med['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s, "
             f"{med['wall_s_per_sim_s']:.2f} wall s per sim s, mean awake {med['mean_awake']:.0f}")
-    split = profile_split(bed, min(a.duration, 0.3))
+    split = profile_split(bed, min(a.duration, 0.3), sim_kw)
     log(f"[bench] split {split}")
     numba.set_num_threads(1)
     out = {
         "params": p.name,
+        "env_soil": bool(a.env_soil),
         "n_particles": bed.n_particles,
         "n_bonds": bed.n_bonds,
-        "dt_s": SoilSim(bed).dt_s,
+        "dt_s": SoilSim(bed, **sim_kw).dt_s,
         "particle_steps_per_s": runs["sleep_1t"]["particle_steps_per_s"],
         "awake_particle_steps_per_s": runs["sleep_1t"]["awake_particle_steps_per_s"],
         "wall_s_per_sim_s": runs["sleep_1t"]["wall_s_per_sim_s"],
