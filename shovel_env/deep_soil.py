@@ -198,7 +198,7 @@ def frames(path: str, times_ms: list[int], forward_mps: float = 0.45,
         action = u.setpoints_to_action(forward_mps, shaft_rpm)
         history = {}
         t = 0
-        for ax, t_draw in zip(axs[:, 0], times_ms):
+        for ax, t_draw in zip(axs[:, 0], times_ms, strict=True):
             while t < t_draw:
                 _, _, terminated, truncated, _ = env.step(action)
                 t = int(round(b.link.time_s * 1e3))
@@ -211,7 +211,8 @@ def frames(path: str, times_ms: list[int], forward_mps: float = 0.45,
             tip = _tip(u)
             x0, x1 = tip[0] - 0.4, tip[0] + 0.3
             m = (xy[:, 0] > x0 - 0.02) & (xy[:, 0] < x1 + 0.02) & ~b.sim.retired
-            pc = PatchCollection([Circle(p, rr) for p, rr in zip(xy[m], r[m])], cmap="viridis")
+            disks = [Circle(p, rr) for p, rr in zip(xy[m], r[m], strict=True)]
+            pc = PatchCollection(disks, cmap="viridis")
             pc.set_array(np.clip(-b.bed_xy[m, 1], 0.0, 0.2))
             pc.set_clim(0.0, 0.2)
             ax.add_collection(pc)
