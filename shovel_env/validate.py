@@ -389,6 +389,56 @@ def linkage_torque_no_soil(forward_mps: float, shaft_rpm: float, design: dict[st
     return dict(peak_Nm=float(np.max(tq)), mean_abs_Nm=float(np.mean(tq)))
 
 
+#: Soil strength of the passive-pressure estimate: the paper's direct shear (FACTS: c, phi)
+#: and its particle density as the unit weight (an upper bound on the bulk's; the weight
+#: term is ~3 % of the cohesion term at 100 mm).
+PASSIVE_SOIL = dict(cohesion_Pa=24.41e3, friction_angle_deg=31.62, unit_weight_N_m3=1529.1 * 9.81)
+
+
+def passive_face_force_N(z_top_m: float, z_bot_m: float, width_m: float, cohesion_Pa: float,
+                         friction_angle_deg: float, unit_weight_N_m3: float) -> float:
+    """Rankine passive force on a smooth vertical face strip spanning the depths
+    ``z_top_m``..``z_bot_m`` below the surface (m, clipped at the surface) and ``width_m``
+    wide: the integral of p(z) = K_p gamma z + 2 c sqrt(K_p), K_p = tan^2(45 deg + phi/2)
+    (Rankine 1857, with Bell's 1915 cohesion term), N."""
+    a, b = max(z_top_m, 0.0), max(z_bot_m, 0.0)
+    if b <= a:
+        return 0.0
+    kp = math.tan(math.radians(45.0 + 0.5 * friction_angle_deg)) ** 2
+    return width_m * (0.5 * kp * unit_weight_N_m3 * (b * b - a * a)
+                      + 2.0 * cohesion_Pa * math.sqrt(kp) * (b - a))
+
+
+def passive_torque_estimate(design: dict[str, Any], soil: dict[str, float] | None = None
+                            ) -> dict[str, float]:
+    """An analytic order of magnitude for the soil's share of the shaft torque: the
+    Rankine passive resistance of the knife's submerged face at the bottom of its stroke
+    (the tip at the working depth, the face pushed horizontally backwards), each segment's
+    force times the horizontal lever of its midpoint, |dx/d theta1| (m per radian of
+    crank, :func:`shovel_env.geometry.point_jacobian`; virtual work). It assumes a full
+    passive wedge in front of the whole face, so it bounds what a soil of the paper's c and
+    phi resists there from above rather than predicting a measured peak. Returns the force
+    (N), the torque (N m) and the tip's lever (m/rad)."""
+    from shovel_env import geometry
+    from shovel_env.linkage import Linkage
+
+    soil = {**PASSIVE_SOIL, **(soil or {})}
+    link = Linkage(**design)
+    fb, kn = link.fourbar, link.knife
+    th = link.tip_lowest_crank_angle_rad
+    pts = np.array([geometry.knife_point(fb, th, uv) for uv in kn.points_uv])
+    y_surface = float(pts[-1, 1]) + link.working_depth_m
+    force = torque = 0.0
+    for i, w in enumerate(kn.width_m):
+        za, zb = sorted((y_surface - pts[i, 1], y_surface - pts[i + 1, 1]))
+        f = passive_face_force_N(za, zb, float(w), **soil)
+        mid = 0.5 * (kn.points_uv[i] + kn.points_uv[i + 1])
+        force += f
+        torque += f * abs(float(geometry.point_jacobian(fb, th, mid)[0]))
+    lever = abs(float(geometry.point_jacobian(fb, th, kn.tip_uv)[0]))
+    return dict(force_N=float(force), torque_Nm=float(torque), tip_lever_m_per_rad=lever)
+
+
 def mean_sd(values: list[float]) -> dict[str, Any]:
     """Mean, sample SD (None for one value) and count of the finite ``values``."""
     v = np.array([x for x in values if x is not None and math.isfinite(x)], dtype=float)
@@ -673,6 +723,7 @@ def validate(cfg: Settings, progress: Progress | None = None,
             bending_bite_peak_smoothed=mean_sd([e.bending_bite_peak_smoothed for e in eps]),
             torque_no_soil=linkage_torque_no_soil(p["forward_mps"], p["shaft_rpm"],
                                                   {**FIELD_DESIGN, **links}),
+            torque_passive_estimate=passive_torque_estimate({**FIELD_DESIGN, **links}),
             entry_time_s=[e.entry_time_s for e in eps],
             window_s=[list(e.window_s) for e in eps],
             wall_s=[e.wall_s for e in eps],
@@ -981,9 +1032,10 @@ def markdown(report: dict[str, Any]) -> str:
     lines.append(
         "| point | T mean abs | T window max | T max incl. first bite | M mean abs |"
         " M window max | M max incl. first bite | turns measured | time at drive limit |"
-        " T peak, no soil | T bite peak, 20 ms mean | M bite peak, 20 ms mean |"
+        " T peak, no soil | T soil, passive estimate | T bite peak, 20 ms mean |"
+        " M bite peak, 20 ms mean |"
     )
-    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, p in report["field_points"].items():
         lines.append(
             f"| {name} | {_f(p['torque_mean_abs']['mean'])} | {_f(p['torque_window_peak']['mean'])}"
@@ -991,6 +1043,7 @@ def markdown(report: dict[str, Any]) -> str:
             f" {_f(p['bending_mean_abs']['mean'])} | {_f(p['bending_window_peak']['mean'])} |"
             f" {_f(p['bending_peak_incl_first_bite']['mean'])} | {p['turns_measured']} |"
             f" {_share(p['stalled_fraction']['mean'])} | {_f(p['torque_no_soil']['peak_Nm'])} |"
+            f" {_f(p['torque_passive_estimate']['torque_Nm'])} |"
             f" {_f(p['torque_bite_peak_smoothed']['mean'])} |"
             f" {_f(p['bending_bite_peak_smoothed']['mean'])} |"
         )
@@ -1090,6 +1143,16 @@ def disagreements(report: dict[str, Any]) -> list[str]:
                     "lighter than our steel bars or the paper's figure is not the peak of the "
                     "whole shaft torque; the rest is the bite, in a plane soil whose knife "
                     "entry is an impact on a stiff bonded bed."
+                )
+                pe = p["torque_passive_estimate"]
+                line += (
+                    f" An analytic check (no DEM): the Rankine passive resistance of the "
+                    f"knife's submerged face in a soil of the paper's c and phi is "
+                    f"{pe['force_N']:.0f} N at the bottom of the stroke, {pe['torque_Nm']:.0f}"
+                    f" N m at the shaft through our linkage (tip lever "
+                    f"{pe['tip_lever_m_per_rad']:.2f} m/rad), so our bite torque is of the "
+                    "order soil mechanics gives for this linkage, and the field value would "
+                    "need a much shorter lever or a much weaker soil."
                 )
             else:
                 line += (" Bending is read at the gauge on the bar, so it is the knife's soil "

@@ -184,3 +184,49 @@ def test_links_reach_every_episode_and_the_report(monkeypatch: pytest.MonkeyPatc
     meta = {"env": {"rod_length_mm": 316.7}}
     assert validate._links_arg(meta) == " --links rod_length_mm=316.7"
     assert validate._links_arg({"env": {}}) == ""
+
+
+def test_passive_face_force_against_closed_forms() -> None:
+    """Rankine: phi = 30 deg gives K_p = 3 exactly, so a cohesionless 0.1 m face of width
+    0.15 m carries 0.5 * 3 * gamma * H^2 * w; a frictionless (phi = 0) cohesive face carries
+    2 c H w; the two add; nothing above the surface counts (1e-12: round-off only)."""
+    g = 15e3
+    f = validate.passive_face_force_N
+    assert f(0.0, 0.1, 0.15, 0.0, 30.0, g) == pytest.approx(0.5 * 3 * g * 0.01 * 0.15, rel=1e-12)
+    assert f(0.0, 0.1, 0.15, 20e3, 0.0, 0.0) == pytest.approx(2 * 20e3 * 0.1 * 0.15, rel=1e-12)
+    both = f(0.0, 0.1, 0.15, 20e3, 30.0, g)
+    assert both == pytest.approx(0.5 * 3 * g * 0.01 * 0.15 + 2 * 20e3 * 0.1 * 0.15 * 3**0.5,
+                                 rel=1e-12)
+    assert f(-0.05, 0.1, 0.15, 20e3, 30.0, g) == pytest.approx(both, rel=1e-12)
+    assert f(-0.05, -0.01, 0.15, 20e3, 30.0, g) == 0.0
+
+
+def test_passive_torque_lever_is_the_linkage_s() -> None:
+    """The estimate's lever is the tip's horizontal motion per radian of crank at its lowest
+    point; the pymunk linkage driven at constant speed must show the same ratio of tip speed
+    (relative to the carriage) to crank speed at its lowest step (1 %: the 0.25 ms step puts
+    the sampled lowest point within 0.2 deg of crank of the true one, and the lever is flat
+    there). A longer crank, same force (the same face at the same depth), larger torque."""
+    import numpy as np
+
+    from shovel_env.linkage import Linkage
+
+    design = dict(validate.FIELD_DESIGN)
+    est = validate.passive_torque_estimate(design)
+    link = Linkage(**design)
+    link.set_speeds(0.3, 140.0)
+    dt = 2.5e-4
+    best = (np.inf, 0.0)
+    prev = np.array(link.positions()["tip"])
+    for _ in range(int(round(60.0 / 140.0 / dt)) + 10):
+        link.step(dt)
+        tip = np.array(link.positions()["tip"])
+        v_rel = (tip[0] - prev[0]) / dt - 0.3
+        prev = tip
+        if tip[1] < best[0]:
+            best = (tip[1], v_rel)
+    omega = 140.0 * 2 * np.pi / 60
+    assert abs(best[1]) / omega == pytest.approx(est["tip_lever_m_per_rad"], rel=0.01)
+    long = validate.passive_torque_estimate({**design, "crank_length_mm": 185.0})
+    assert long["force_N"] == pytest.approx(est["force_N"], rel=0.01)
+    assert long["torque_Nm"] > est["torque_Nm"] > 0
