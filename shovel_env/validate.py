@@ -456,6 +456,15 @@ def rel_error(ours: float | None, ref: float | None) -> float | None:
     return float((ours - ref) / ref)
 
 
+def welch_z(a: list[float], b: list[float]) -> float | None:
+    """(mean(b) - mean(a)) over the standard error of that difference, sqrt(s_a^2 / n_a +
+    s_b^2 / n_b) (Welch); None with fewer than two values on a side or no spread."""
+    if len(a) < 2 or len(b) < 2:
+        return None
+    se = math.sqrt(np.var(a, ddof=1) / len(a) + np.var(b, ddof=1) / len(b))
+    return float((np.mean(b) - np.mean(a)) / se) if se > 0 else None
+
+
 def comparison(
     values: list[float], paper_sim: float | None, field: float | None, unit: str = "N m"
 ) -> dict[str, Any]:
@@ -737,6 +746,7 @@ def validate(cfg: Settings, progress: Progress | None = None,
             paper_sim=b[q]["paper_sim"] / a[q]["paper_sim"],
             field=b[q]["field"] / a[q]["field"],
             reproduced=bool(ours_a is not None and ours_b is not None and ours_b < ours_a),
+            difference_over_se=welch_z(a[q]["per_seed"], b[q]["per_seed"]),
         )
 
     # 2. tillage quality at the optimum, whole bin
@@ -1173,7 +1183,7 @@ def disagreements(report: dict[str, Any]) -> list[str]:
                 f"{_f(t['ours_low_over_high_speed'], 2)}, paper sim {t['paper_sim']:.2f}). The "
                 f"bite pitch barely changes ({pa:.0f} vs {pb:.0f} mm, V*60/N) while the knife "
                 "moves faster, and our bonded soil has no rate weakening: faster bites cost "
-                "more. Not established: whether more seeds or turns would change the sign."
+                "more. " + _trend_confidence(t)
             )
     d = report["tillage"]["depth"]
     if d["ours"] is not None and abs(d["ours"] - d["field"]) > 10:
@@ -1181,8 +1191,13 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             f"- depth: ours {d['ours']:.0f} mm vs 102.66 mm. The env's depth is the deepest "
             "loosened particle per 10 mm column: a knife tip at 100 mm that moves the 16 mm "
             "particle it touches already marks about 116 mm, and each bite loosens one or two "
-            "more layers below the tip before the clod breaks out, unevenly (hence the SD); a "
-            "steel ruler in a real furrow sees none of that."
+            "more layers below the tip before the clod breaks out, unevenly (hence the SD). It "
+            "is not a quirk of that measure: the top of the soil that kept its bonds (a steel "
+            "ruler's reading, constant_run's firm_depth) lies as deep. The soil below the "
+            "reach breaks in tension at the bottom of the stroke, 60-70 mm below the tip, as "
+            "the knife pushes the bitten block back and lifts it out with the soil under it "
+            "(python -m shovel_env.deep_soil --breaks; docs/soil.md, \"Where the furrow's "
+            "excess forms\")."
         )
     out.append(
         "- Table 6 and the regressions: the paper's Eq. 13 / 14 give negative peak loads at "
@@ -1190,6 +1205,16 @@ def disagreements(report: dict[str, Any]) -> list[str]:
         "which are dominated by bites into intact soil."
     )
     return out
+
+
+def _trend_confidence(t: dict[str, Any]) -> str:
+    """How sure the sign of a trend is, from its Welch statistic."""
+    z = t.get("difference_over_se")
+    if z is None:
+        return "Not established: too few seeds for a spread."
+    sure = "the sign is established" if abs(z) >= 3 else "not enough to establish the sign"
+    return (f"The change is {z:+.1f} standard errors of the difference over the seeds "
+            f"(Welch): {sure}.")
 
 
 def plots(report: dict[str, Any], traces: dict[str, Any], out: Path) -> list[str]:

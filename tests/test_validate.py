@@ -230,3 +230,12 @@ def test_passive_torque_lever_is_the_linkage_s() -> None:
     long = validate.passive_torque_estimate({**design, "crank_length_mm": 185.0})
     assert long["force_N"] == pytest.approx(est["force_N"], rel=0.01)
     assert long["torque_Nm"] > est["torque_Nm"] > 0
+
+
+def test_welch_z_against_a_hand_computation() -> None:
+    """a = (1, 2, 3): mean 2, var 1; b = (4, 6, 8): mean 6, var 4; SE = sqrt(1/3 + 4/3),
+    z = 4 / sqrt(5/3) = 3.098 (exact to round-off); one value or no spread: None."""
+    assert validate.welch_z([1.0, 2.0, 3.0], [4.0, 6.0, 8.0]) == pytest.approx(
+        4.0 / math.sqrt(5.0 / 3.0), rel=1e-12)
+    assert validate.welch_z([1.0], [4.0, 6.0]) is None
+    assert validate.welch_z([2.0, 2.0], [3.0, 3.0]) is None
