@@ -104,6 +104,11 @@ def _fine_env(env_kwargs: dict[str, Any] | None) -> Any:
     return gym.make("ShovelSoil-v0", max_episode_steps=int(round(60.0 / dt)), **kw)
 
 
+def kw_bed_seed(env_kwargs: dict[str, Any] | None) -> int:
+    """The bed seed an env built from ``env_kwargs`` uses (the env's default 0)."""
+    return int((env_kwargs or {}).get("bed_seed", 0))
+
+
 def _tip(u: Any) -> np.ndarray:
     """The knife tip's world position (m)."""
     return np.array(u.sim.link.positions()["tip"])
@@ -155,6 +160,7 @@ def bond_breaks(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int =
             "forward_mps": forward_mps,
             "shaft_rpm": shaft_rpm,
             "seed": seed,
+            "bed_seed": int(kw_bed_seed(env_kwargs)),
             "below_mm": below_mm,
             "bonds": int(ij.shape[0]),
             "bonds_broken": int(np.count_nonzero(status != 0)),
@@ -164,6 +170,8 @@ def bond_breaks(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int =
             "deep_tip_moving_down_share": float(np.mean(r[:, 4] < 0)) if n else float("nan"),
             "deep_tip_depth_mm_q10_q50_q90": q(r[:, 2] * 1e3),
             "deep_below_tip_mm_q10_q50_q90": q((-mid[k, 1] - r[:, 2]) * 1e3),
+            # the bond's bed x less the tip's x at the break: < 0 towards the bin's start,
+            # behind the tip as the carriage travels
             "deep_x_minus_tip_mm_q10_q50_q90": q((mid[k, 0] - r[:, 1]) * 1e3),
             "deep_tip_vx_vy_mps_median": [float(np.median(r[:, 3])), float(np.median(r[:, 4]))]
             if n else [],

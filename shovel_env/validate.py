@@ -415,10 +415,12 @@ def passive_torque_estimate(design: dict[str, Any], soil: dict[str, float] | Non
     Rankine passive resistance of the knife's submerged face at the bottom of its stroke
     (the tip at the working depth, the face pushed horizontally backwards), each segment's
     force times the horizontal lever of its midpoint, |dx/d theta1| (m per radian of
-    crank, :func:`shovel_env.geometry.point_jacobian`; virtual work). It assumes a full
-    passive wedge in front of the whole face, so it bounds what a soil of the paper's c and
-    phi resists there from above rather than predicting a measured peak. Returns the force
-    (N), the torque (N m) and the tip's lever (m/rad)."""
+    crank, :func:`shovel_env.geometry.point_jacobian`; virtual work). An order of
+    magnitude, not a prediction of a measured peak: it leaves out the soil-steel friction
+    and adhesion on the face, the soil's acceleration (the face moves at ~4.5 m/s) and the
+    3-D failure round the knife's edges, which all raise the resistance, and the free face
+    of the previous bite behind the block, which lowers it. Returns the force (N), the
+    torque (N m) and the tip's lever (m/rad)."""
     from shovel_env import geometry
     from shovel_env.linkage import Linkage
 
@@ -747,6 +749,7 @@ def validate(cfg: Settings, progress: Progress | None = None,
             field=b[q]["field"] / a[q]["field"],
             reproduced=bool(ours_a is not None and ours_b is not None and ours_b < ours_a),
             difference_over_se=welch_z(a[q]["per_seed"], b[q]["per_seed"]),
+            n_seeds=min(len(a[q]["per_seed"]), len(b[q]["per_seed"])),
         )
 
     # 2. tillage quality at the optimum, whole bin
@@ -1194,7 +1197,7 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             "more layers below the tip before the clod breaks out, unevenly (hence the SD). It "
             "is not a quirk of that measure: the top of the soil that kept its bonds (a steel "
             "ruler's reading, constant_run's firm_depth) lies as deep. The soil below the "
-            "reach breaks in tension at the bottom of the stroke, 60-70 mm below the tip, as "
+            "reach breaks in tension at the bottom of the stroke, 61-73 mm below the tip, as "
             "the knife pushes the bitten block back and lifts it out with the soil under it "
             "(python -m shovel_env.deep_soil --breaks; docs/soil.md, \"Where the furrow's "
             "excess forms\")."
@@ -1207,13 +1210,20 @@ def disagreements(report: dict[str, Any]) -> list[str]:
     return out
 
 
+#: Seeds per point below which the trend's sign is never called established.
+TREND_MIN_SEEDS = 5
+
+
 def _trend_confidence(t: dict[str, Any]) -> str:
     """How sure the sign of a trend is, from its Welch statistic."""
-    z = t.get("difference_over_se")
+    z, n = t.get("difference_over_se"), t.get("n_seeds", 0)
     if z is None:
         return "Not established: too few seeds for a spread."
-    sure = "the sign is established" if abs(z) >= 3 else "not enough to establish the sign"
-    return (f"The change is {z:+.1f} standard errors of the difference over the seeds "
+    # 3 standard errors with at least TREND_MIN_SEEDS a side (Welch df ~8 for equal spreads,
+    # where 3 lies beyond Student's two-sided 2 % point, 2.90); fewer seeds settle nothing.
+    sure = ("the sign is established" if abs(z) >= 3 and n >= TREND_MIN_SEEDS else
+            f"not enough to establish the sign (that takes 3 with {TREND_MIN_SEEDS} seeds)")
+    return (f"The change is {z:+.1f} standard errors of the difference over {n} seeds "
             f"(Welch): {sure}.")
 
 

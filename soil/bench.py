@@ -13,7 +13,7 @@ per 1 ms multibody step.
 the knife's width), the floor as the only wall and the DEM step at the bed's stability
 limit (``dt_s="stable"``), under the same knife motion (which dips deeper and turns faster
 than the env's default knife at 0.45 m/s and 140 r/min). The pymunk baseline then uses that
-bed and step.
+bed and step, but keeps its own walls (floor and both ends) and has no side restraint.
 
 ``threads=2`` runs the parallel driver (:mod:`soil.par`); its barriers make it very sensitive
 to other processes on the same cores, so the load averages at the start and the end are
@@ -113,14 +113,14 @@ def run_cut(bed, duration_s: float, sleep: bool, threads: int, sim_kw: dict | No
     }
 
 
-def setup_times(bed, repeats: int = 5) -> dict:
+def setup_times(bed, repeats: int = 5, sim_kw: dict | None = None) -> dict:
     """Seconds to construct a SoilSim on the (cached) bed, to reset() it, and to reset it
     with a new variation field (medians)."""
     tool = Tool(**KNIFE)
     cons, res, resv = [], [], []
     for k in range(repeats):
         t = time.perf_counter()
-        sim = SoilSim(bed, tools=[tool], threads=1)
+        sim = SoilSim(bed, tools=[tool], threads=1, **(sim_kw or {}))
         cons.append(time.perf_counter() - t)
         sim.advance(STEP_S, *crank_pose(0.0))
         t = time.perf_counter()
@@ -301,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
     load0 = os.getloadavg()
     run_cut(bed, 0.01, True, 1, sim_kw)  # compile / warm up
     run_cut(bed, 0.01, True, 2, sim_kw)  # the parallel driver too (compiled on first use)
-    setup = setup_times(bed)
+    setup = setup_times(bed, sim_kw=sim_kw)
     log(f"[bench] setup {setup}")
     runs = {}
     for label, sleep, th in (("sleep_1t", True, 1), ("sleep_2t", True, 2), ("awake_1t", False, 1),

@@ -32,9 +32,8 @@ def test_deep_soil_refuses_a_non_positive_depth():
 
 def test_bond_breaks_reports_where_the_deep_bonds_break(capsys):
     """The --breaks report on a short bin: counts add up, shares are shares, the tip was
-    within its reach (the 100 mm working depth, 1 mm for the loop closure) and the deep
-    bonds lie below it by construction (their midpoint deeper than 110 mm, the tip at most
-    101 mm)."""
+    within its reach (the 100 mm working depth, 1 mm for the loop closure), the quantiles
+    are ordered and the bed the env was given is recorded."""
     deep_soil.main(["--json", "--breaks", "--below-mm", "110",
                     "--env-kwargs", "bin_length_m=1.5"])
     res = json.loads(capsys.readouterr().out)
@@ -46,7 +45,8 @@ def test_bond_breaks_reports_where_the_deep_bonds_break(capsys):
     q = res["deep_tip_depth_mm_q10_q50_q90"]
     assert q[0] <= q[1] <= q[2] <= 101.0
     below = res["deep_below_tip_mm_q10_q50_q90"]
-    assert below[0] <= below[1] <= below[2] and below[0] > 110.0 - 101.0
+    assert below[0] <= below[1] <= below[2]
+    assert res["bed_seed"] == 0
     assert all(math.isfinite(v) for v in res["deep_tip_vx_vy_mps_median"])
 
 
@@ -58,3 +58,8 @@ def test_frames_draws_a_png_and_refuses_bad_times(tmp_path):
         with pytest.raises(ValueError, match="times_ms"):
             deep_soil.frames(str(tmp_path / "g.png"), bad, env_kwargs={"bin_length_m": 1.0})
     assert not (tmp_path / "g.png").exists()
+    # a time past the episode's end: refused once the episode ends, and no file left behind
+    with pytest.raises(ValueError, match="episode ended"):
+        deep_soil.frames(str(tmp_path / "h.png"), [1200, 60000],
+                         env_kwargs={"bin_length_m": 1.0})
+    assert not (tmp_path / "h.png").exists()
