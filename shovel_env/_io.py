@@ -87,6 +87,12 @@ def constant_episode_parser(prog: str, description: str) -> argparse.ArgumentPar
     return ap
 
 
+def constant_episode_kwargs(env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
+    """The env arguments of the constant-speed diagnostics: uniform soil unless
+    ``env_kwargs`` says otherwise, always the DEM backend."""
+    return {"soil_variation": 0.0, **(env_kwargs or {}), "backend": "dem"}
+
+
 def parse_env_kwargs(ap: argparse.ArgumentParser, items: list[str] | None) -> dict[str, Any]:
     """:func:`parse_kv`, a malformed item reported as the parser's usage error."""
     try:

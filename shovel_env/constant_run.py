@@ -24,7 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from shovel_env._io import constant_episode_parser, parse_env_kwargs, print_results
+from shovel_env._io import (
+    constant_episode_kwargs,
+    constant_episode_parser,
+    parse_env_kwargs,
+    print_results,
+)
 
 #: Soil columns this close to either end of the bin are left out of the depth statistics (m).
 EDGE_M = 0.4
@@ -50,7 +55,7 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
     import shovel_env  # noqa: F401  (registers the env)
     from shovel_env.coupling import COLUMN_WIDTH_M
 
-    kw = {"soil_variation": 0.0, **(env_kwargs or {}), "backend": "dem"}
+    kw = constant_episode_kwargs(env_kwargs)
     env = gym.make("ShovelSoil-v0", **kw)
     u = env.unwrapped
     try:
@@ -76,7 +81,7 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
             "forward_mps": forward_mps,
             "shaft_rpm": shaft_rpm,
             "seed": seed,
-            "bed_seed": int(kw.get("bed_seed", 0)),
+            "bed_seed": u.sim.bed_seed,
             "soil_params": u.sim.params.name,
             "bond_sigma_Pa": u.sim.params.bond_sigma_Pa,
             "bond_tau_Pa": u.sim.params.bond_tau_Pa,

@@ -322,8 +322,13 @@ class DemBackend(_Backend):
         else:
             raise ValueError(f"soil_params={soil_params!r} must be a parameter set name "
                              f"({', '.join(soil.param_set_names())}) or a soil.SoilParams")
+        if (isinstance(bed_seed, bool) or not isinstance(bed_seed, (int, np.integer))
+                or bed_seed < 0):
+            raise ValueError(f"bed_seed = {bed_seed!r} must be an integer >= 0")
+        #: Seed of the bed's deposition (the template's key with the parameters).
+        self.bed_seed = int(bed_seed)
         self.bed = soil.build_bed(
-            self.params, length_m=bin_length_m, depth_m=bin_depth_m, seed=bed_seed
+            self.params, length_m=bin_length_m, depth_m=bin_depth_m, seed=self.bed_seed
         )
         polys = self.link.tool_polylines_local()
         bar, bar_w = polys["bar"]

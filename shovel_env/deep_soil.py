@@ -29,7 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from shovel_env._io import constant_episode_parser, parse_env_kwargs, print_results
+from shovel_env._io import (
+    constant_episode_kwargs,
+    constant_episode_parser,
+    parse_env_kwargs,
+    print_results,
+)
 
 #: Particles whose bed position is this close to either end of the bin are left out (m).
 EDGE_M = 0.6
@@ -45,8 +50,7 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
 
     if not below_mm > 0:
         raise ValueError(f"below_mm = {below_mm!r} must be > 0")
-    kw = {"soil_variation": 0.0, **(env_kwargs or {}), "backend": "dem"}
-    env = gym.make("ShovelSoil-v0", **kw)
+    env = gym.make("ShovelSoil-v0", **constant_episode_kwargs(env_kwargs))
     u = env.unwrapped
     try:
         env.reset(seed=seed)
@@ -98,15 +102,10 @@ def _fine_env(env_kwargs: dict[str, Any] | None) -> Any:
 
     import shovel_env  # noqa: F401  (registers the env)
 
-    kw = {"soil_variation": 0.0, **(env_kwargs or {}), "backend": "dem"}
+    kw = constant_episode_kwargs(env_kwargs)
     dt = float(kw.get("multibody_dt_s", 1e-3))
     kw["control_dt_s"] = dt
     return gym.make("ShovelSoil-v0", max_episode_steps=int(round(60.0 / dt)), **kw)
-
-
-def kw_bed_seed(env_kwargs: dict[str, Any] | None) -> int:
-    """The bed seed an env built from ``env_kwargs`` uses (the env's default 0)."""
-    return int((env_kwargs or {}).get("bed_seed", 0))
 
 
 def _tip(u: Any) -> np.ndarray:
@@ -160,7 +159,7 @@ def bond_breaks(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int =
             "forward_mps": forward_mps,
             "shaft_rpm": shaft_rpm,
             "seed": seed,
-            "bed_seed": int(kw_bed_seed(env_kwargs)),
+            "bed_seed": b.bed_seed,
             "below_mm": below_mm,
             "bonds": int(ij.shape[0]),
             "bonds_broken": int(np.count_nonzero(status != 0)),

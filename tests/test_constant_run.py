@@ -13,7 +13,7 @@ from shovel_env import constant_run
 def test_constant_run_reports_a_tilled_short_bin(capsys):
     constant_run.main(["--json", "--env-kwargs", "bin_length_m=1.0"])
     res = json.loads(capsys.readouterr().out)
-    assert res["terminated"] and res["soil_params"] == "paper_table3"
+    assert res["terminated"] and res["soil_params"] == "paper_table3" and res["bed_seed"] == 0
     assert res["side_restraint"]["floor_bond"] is True
     assert res["columns"] == 20  # 1.0 m less 0.4 m at each end... of 10 mm columns: 0.2 m
     # tilled: deeper than half the 100 mm working depth, never below the 200 mm floor

@@ -449,7 +449,8 @@ def test_bin_start_is_a_free_face() -> None:
      (dict(side_restraint={"strip_width_m": -1.0}), "strip_width_m"),
      (dict(dem_dt_s="fast"), "dem_dt_s"), (dict(dem_dt_s=-1e-4), "dem_dt_s"),
      (dict(soil_params=3), "soil_params"), (dict(soil_params="loam"), "name"),
-     (dict(bin_depth_m=0.05), "bin_depth_m")],
+     (dict(bin_depth_m=0.05), "bin_depth_m"), (dict(bed_seed=1.5), "bed_seed"),
+     (dict(bed_seed=-1), "bed_seed"), (dict(bed_seed="0"), "bed_seed")],
 )
 def test_bad_soil_options_are_refused(kw, name) -> None:
     with pytest.raises(ValueError, match=name):
