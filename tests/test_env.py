@@ -569,3 +569,16 @@ def test_link_lengths_reach_the_linkage_and_change_its_inertia_torque() -> None:
     base = linkage_torque_no_soil(0.3, 140.0, design)["peak_Nm"]
     wide = linkage_torque_no_soil(0.3, 140.0, {**design, **scaled})["peak_Nm"]
     assert wide < 0.9 * base
+
+
+def test_soil_bench_env_soil_matches_the_env() -> None:
+    """``soil.bench --env-soil`` restates the DEM backend's choices (the soil package must
+    not import the env): the same parameter set, walls, side restraint and DEM step."""
+    from shovel_env.coupling import DEFAULT_SOIL_PARAMS, SOIL_WALLS
+    from soil.bench import ENV_SOIL
+
+    b = gym.make("ShovelSoil-v0", **SHORT_DEM).unwrapped.sim
+    assert DEFAULT_SOIL_PARAMS == b.params.name == "paper_table3"
+    assert ENV_SOIL["walls"] == b.walls == SOIL_WALLS
+    assert ENV_SOIL["side"] == b.side
+    assert ENV_SOIL["dt_s"] == b.dem_dt_s
