@@ -120,7 +120,8 @@ FACTOR_RANGES = dict(
 #: over the turns. The mean |load| and the window maximum are reported beside it.
 PAPER_LOAD_STATISTIC = "peak"
 #: The one scalar the issue allows to be fitted on the 0.2 m/s, 90 r/min field point:
-#: none is fitted. The soil is the calibrated default and the knife the linkage's own;
+#: none is fitted. The soil is the env's default (Table 3 with the side restraint) and the
+#: knife the linkage's own;
 #: fitting a width factor to one field number would hide the disagreements this report
 #: exists to show (``knife_width_mm`` is not an env argument either).
 FITTED_SCALAR: dict[str, Any] = dict(name=None, value=None, reason="nothing fitted")
