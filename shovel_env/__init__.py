@@ -8,7 +8,8 @@ import gymnasium
 
 __version__ = "0.1.0"
 
-#: 600 control steps of 0.1 s: a 3.5 m bin at the slowest speed (0.1 m/s) takes 425.
+#: 600 control steps of 0.1 s: a 3.5 m bin at the slowest speed (0.1 m/s) takes 430
+#: (425 of travel and the drive's start from rest).
 MAX_EPISODE_STEPS = 600
 
 if "ShovelSoil-v0" not in gymnasium.registry:

@@ -2,7 +2,9 @@
 
 One control step (``control_dt_s``, default 0.1 s: at 165 r/min a decision every 99 deg
 of crank, several per bite) is ``n_multibody`` multibody steps (``multibody_dt_s``, default
-1 ms: the knife tip moves at most ~9 mm per step at 165 r/min, about one particle radius);
+1 ms: the soil's loads reach the linkage once per step; at 165 r/min the knife tip moves up
+to 7.9 / 13.9 / 21.2 mm in it with cranks of 115 / 155 / 185 mm, while the DEM moves the
+tool along its rigid-body velocity in its own substeps);
 each multibody step runs ``n_dem`` DEM substeps of at most the soil's stable step. Both
 counts are derived from the three times and checked (``n_multibody`` must be a whole
 number), never stored separately.
@@ -77,8 +79,9 @@ class TimeSteps:
                 raise ValueError(f"{name} = {v!r} must be a positive finite time in s")
         if self.multibody_dt_s > 2e-3:
             raise ValueError(
-                f"multibody_dt_s = {self.multibody_dt_s!r} must be at most 2e-3 s (the knife "
-                f"would move more than a particle radius per step)"
+                f"multibody_dt_s = {self.multibody_dt_s!r} must be at most 2e-3 s (the soil's "
+                f"loads reach the linkage once per step, and at 165 r/min the knife tip already "
+                f"moves up to 28 mm in 2 ms with the default crank)"
             )
         n = self.control_dt_s / self.multibody_dt_s
         if abs(n - round(n)) > 1e-6 or round(n) < 1:
@@ -467,7 +470,8 @@ class DemBackend(_Backend):
         return out
 
     def _update_tillage(self) -> None:
-        """Deepest loosened particle bottom per column (columns not yet final only)."""
+        """Deepest loosened particle bottom per column (every column; finished columns are read
+        out by :meth:`_Tillage.finalise` as they pass behind the knife)."""
         loose = self.loosened()
         if not loose.any():
             return

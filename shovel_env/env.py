@@ -138,7 +138,8 @@ class ShovelSoilEnv(gym.Env):
     with its defaults; a dict overrides them; False: the bare plane bed), ``end_wall``
     (None: a wall at the bin's end only without the side restraint; True/False forces it),
     ``dem_dt_s`` (``"stable"``: each bed's stability limit, min(0.2 T_Rayleigh, 0.7 x the
-    bond network's own limit), 1.56e-4 s for the default soil; None: the soil's a priori
+    bond network's own limit), 1.71e-4 s for the uniform default soil and 1.43-1.66e-4 s
+    with the default variation field (30 reset seeds); None: the soil's a priori
     step, 1.5x smaller and 1.37x slower, with smaller collision errors and the same furrow
     and loads within the spread over beds, docs/soil.md "Time step"; or seconds),
     ``loose_displacement_m`` (None: a particle counts as tilled once it has moved one radius
