@@ -33,7 +33,13 @@ from agents.policies import (
     SB3Policy,
     paper_baselines,
 )
-from shovel_env._io import parse_kv, save_figure, write_json
+from shovel_env._io import (
+    check_output_path,
+    int_at_least,
+    parse_env_kwargs,
+    save_figure,
+    write_json,
+)
 from shovel_env._pool import pool_map
 
 #: Held-out evaluation seeds start here (training uses seeds below 10 000).
@@ -299,24 +305,32 @@ def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description="evaluate policies on ShovelSoil-v0")
     ap.add_argument("--model", default=None, help="SB3 PPO zip (vecnormalize.pkl beside it)")
-    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--episodes", type=int_at_least(1), default=10)
     ap.add_argument("--json", default=None, help="write the results here")
     ap.add_argument("--backend", default=None, choices=["dem", "regression"])
     ap.add_argument("--env-kwargs", nargs="*", default=None)
-    ap.add_argument("--seed", type=int, default=EVAL_SEED0)
+    ap.add_argument("--seed", type=int_at_least(0), default=EVAL_SEED0)
     ap.add_argument("--sweep-csv", default=None)
     ap.add_argument("--plots", default=None, help="folder for the episode plot")
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes for the episodes")
+    ap.add_argument("--jobs", type=int_at_least(1), default=1,
+                    help="worker processes for the episodes")
     ap.add_argument("--only", nargs="*", default=None,
                     help="keep the policies whose names contain one of these strings")
     args = ap.parse_args(argv)
-    kw = parse_kv(args.env_kwargs)
+    kw = parse_env_kwargs(ap, args.env_kwargs)
     if args.backend:
         kw["backend"] = args.backend
-    if args.episodes < 1:
-        raise SystemExit(f"--episodes {args.episodes} must be at least 1")
-    if args.jobs < 1:
-        raise SystemExit(f"--jobs {args.jobs} must be at least 1")
+    for flag, path in (("--model", args.model), ("--sweep-csv", args.sweep_csv)):
+        if path is not None and not Path(path).is_file():
+            ap.error(f"{flag} {path!r}: no such file")
+    try:  # outputs and env arguments checked before any episode runs
+        if args.json:
+            check_output_path(args.json, "--json")
+        if args.plots:
+            check_output_path(args.plots, "--plots", is_dir=True)
+        gym.make("ShovelSoil-v0", **kw).close()
+    except (TypeError, ValueError) as exc:
+        ap.error(str(exc))
     pols = default_policies(args.model, args.sweep_csv)
     if args.only:
         pols = [p for p in pols if any(s in p.name for s in args.only)]

@@ -23,7 +23,7 @@ import numpy as np
 
 from agents.evaluate import run_episode, summarise
 from agents.policies import ConstantPolicy
-from shovel_env._io import parse_kv, write_text
+from shovel_env._io import check_output_path, int_at_least, parse_env_kwargs, write_text
 from shovel_env._pool import pool_map
 
 #: Default seeds of the sweep (distinct from training seeds and from EVAL_SEED0's).
@@ -48,7 +48,12 @@ def read_rows(path: Path) -> list[dict[str, str]]:
     if not path.exists():
         return []
     with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+        reader = csv.DictReader(fh)
+        rows = list(reader)
+    missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
+    if missing:
+        raise ValueError(f"{str(path)!r} is not a sweep CSV: its header lacks {missing}")
+    return rows
 
 
 def write_rows(path: Path, rows: list[dict]) -> None:
@@ -126,17 +131,33 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--shaft", nargs=3, type=float, default=[65, 165, 6], metavar=("MIN", "MAX", "N")
     )
-    ap.add_argument("--episodes", type=int, default=2)
+    ap.add_argument("--episodes", type=int_at_least(1), default=2)
     ap.add_argument("--env-kwargs", nargs="*", default=None)
-    ap.add_argument("--seed", type=int, default=SWEEP_SEED0, help="first seed")
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
+    ap.add_argument("--seed", type=int_at_least(0), default=SWEEP_SEED0, help="first seed")
+    ap.add_argument("--jobs", type=int_at_least(1), default=1, help="worker processes")
     args = ap.parse_args(argv)
-    if args.jobs < 1:
-        raise SystemExit(f"--jobs {args.jobs} must be at least 1")
-    kw = parse_kv(args.env_kwargs)
+    kw = parse_env_kwargs(ap, args.env_kwargs)
     kw["backend"] = args.backend
-    fwd = np.linspace(args.forward[0], args.forward[1], int(args.forward[2]))
-    sh = np.linspace(args.shaft[0], args.shaft[1], int(args.shaft[2]))
+    grid = {}
+    for flag, (lo, hi, n) in (("--forward", args.forward), ("--shaft", args.shaft)):
+        if not (n == int(n) and n >= 1):
+            ap.error(f"{flag} N = {n:g} must be a whole number of points >= 1")
+        grid[flag] = np.linspace(lo, hi, int(n))
+    fwd, sh = grid["--forward"], grid["--shaft"]
+    try:  # every grid point within the env's ranges, the CSV ours, before any episode
+        import gymnasium as gym
+
+        import shovel_env  # noqa: F401
+
+        env = gym.make("ShovelSoil-v0", **kw)
+        for v in (fwd.min(), fwd.max()):
+            for n in (sh.min(), sh.max()):
+                env.unwrapped.check_setpoints(float(v), float(n))
+        env.close()
+        check_output_path(args.out, "--out")
+        read_rows(args.out)
+    except (TypeError, ValueError) as exc:
+        ap.error(str(exc))
     rows = sweep(args.out, fwd, sh, kw, args.episodes, args.seed, args.jobs)
     best = max(rows, key=lambda r: float(r["return_mean"]))
     print(

@@ -6,25 +6,75 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import numbers
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+
+def is_real(value: Any) -> bool:
+    """True for a real number: int, float or a numpy integer or floating scalar; False
+    for bool (``True`` is not a length), strings and anything else."""
+    if type(value) is float or type(value) is int:  # the common case, fast
+        return True
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_output_path(path: str | os.PathLike, what: str, is_dir: bool = False) -> Path:
+    """Refuse, before any work is done, an output path that cannot be created: its nearest
+    existing ancestor must be a writable directory (and the path itself, if it exists, a
+    directory when ``is_dir``, a file otherwise). Raises ValueError naming ``what``."""
+    target = Path(path)
+    if target.exists() and target.is_dir() != is_dir:
+        kind = "a directory" if is_dir else "a file"
+        raise ValueError(f"{what} {str(path)!r} exists and is not {kind}")
+    parent = target if is_dir else target.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"{what} {str(path)!r}: {str(parent)!r} is a file, not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{what} {str(path)!r}: {str(parent)!r} is not writable")
+    return target
+
 
 def atomic_write(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
-    """Call ``write(tmp_path)`` and rename the result to ``path``; returns ``path``."""
+    """Call ``write(tmp_path)`` and rename the result to ``path``; returns ``path``.
+
+    The file gets the usual permissions (0666 less the umask, not the temporary file's
+    0600); directories created for it are removed again if the write fails."""
     target = Path(path)
+    missing = []
+    parent = target.parent
+    while not parent.exists():
+        missing.append(parent)
+        parent = parent.parent
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=target.suffix)
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        for d in missing:  # innermost first; only the empty ones made here
+            try:
+                d.rmdir()
+            except OSError:
+                break
         raise
     return target
 
@@ -75,13 +125,50 @@ def parse_kv(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
+def int_at_least(lo: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer >= ``lo`` (a usage error naming the flag otherwise)."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"{v} must be an integer >= {lo}")
+        return v
+
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse ``type``: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text} must be a finite number > 0")
+    return v
+
+
+def finite_float(text: str) -> float:
+    """An argparse ``type``: a finite number."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text} must be a finite number")
+    return v
+
+
 def constant_episode_parser(prog: str, description: str) -> argparse.ArgumentParser:
     """Command-line parser of the commands that run one constant-speed episode: --forward
     (m/s), --shaft (r/min), --seed, --env-kwargs key=value ..., --json."""
     ap = argparse.ArgumentParser(prog=prog, description=description)
-    ap.add_argument("--forward", type=float, default=0.45, help="forward speed, m/s")
-    ap.add_argument("--shaft", type=float, default=140.0, help="shaft speed, r/min")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--forward", type=finite_float, default=0.45, help="forward speed, m/s")
+    ap.add_argument("--shaft", type=finite_float, default=140.0, help="shaft speed, r/min")
+    ap.add_argument("--seed", type=int_at_least(0), default=0)
     ap.add_argument("--env-kwargs", nargs="*", default=None)
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     return ap

@@ -21,7 +21,7 @@ import statistics
 import sys
 import time
 
-from shovel_env._io import parse_kv, print_results
+from shovel_env._io import int_at_least, parse_env_kwargs, print_results
 
 
 def run(steps: int = 60, repeats: int = 3, backend: str = "dem",
@@ -115,13 +115,22 @@ def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description="coupled env benchmark")
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--steps", type=int, default=60)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--steps", type=int_at_least(1), default=60)
+    ap.add_argument("--repeats", type=int_at_least(1), default=3)
     ap.add_argument("--backend", default="dem", choices=["dem", "regression"])
     ap.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE",
                     help="env arguments to measure against the default env (same process)")
     args = ap.parse_args(argv)
-    kw = parse_kv(args.env_kwargs)
+    kw = parse_env_kwargs(ap, args.env_kwargs)
+    if kw:
+        if "numba" not in sys.modules:  # as run() does, before the check imports numba
+            os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+        import gymnasium as gym
+
+        try:  # refused before the baseline runs, not after
+            gym.make("ShovelSoil-v0", **{**kw, "backend": args.backend}).close()
+        except (TypeError, ValueError) as exc:
+            ap.error(f"--env-kwargs: {exc}")
     res = run(args.steps, args.repeats, args.backend)
     if kw:
         other = run(args.steps, args.repeats, args.backend, kw)

@@ -28,6 +28,7 @@ from shovel_env._io import (
     constant_episode_kwargs,
     constant_episode_parser,
     parse_env_kwargs,
+    positive_float,
     print_results,
 )
 
@@ -59,6 +60,7 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
     env = gym.make("ShovelSoil-v0", **kw)
     u = env.unwrapped
     try:
+        u.check_setpoints(forward_mps, shaft_rpm)
         env.reset(seed=seed)
         action = u.setpoints_to_action(forward_mps, shaft_rpm)
         t0 = time.perf_counter()
@@ -119,7 +121,7 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     ap = constant_episode_parser("python -m shovel_env.constant_run", __doc__.split("\n")[0])
-    ap.add_argument("--radius-mm", type=float, default=None,
+    ap.add_argument("--radius-mm", type=positive_float, default=None,
                     help="mean particle radius (mm) of the soil set, bonding radius scaled "
                          "with it (a resolution study; default: the set's own)")
     ap.add_argument("--param", nargs="*", default=None, metavar="FIELD=VALUE",
@@ -132,15 +134,22 @@ def main(argv: list[str] | None = None) -> int:
         import soil
         from shovel_env.coupling import DEFAULT_SOIL_PARAMS
 
-        p = soil.get_params(kw.get("soil_params", DEFAULT_SOIL_PARAMS))
-        if args.radius_mm is not None:
-            r = args.radius_mm * 1e-3
-            p = p.replace(radius_m=r, bonding_radius_m=p.bonding_radius_m * r / p.radius_m)
+        try:
+            p = soil.get_params(kw.get("soil_params", DEFAULT_SOIL_PARAMS))
+            if args.radius_mm is not None:
+                r = args.radius_mm * 1e-3
+                p = p.replace(radius_m=r, bonding_radius_m=p.bonding_radius_m * r / p.radius_m)
+        except (TypeError, ValueError) as exc:
+            ap.error(f"--radius-mm / soil_params: {exc}")
         try:
             kw["soil_params"] = p.replace(**over)
         except (TypeError, ValueError) as exc:
             ap.error(f"--param: {exc}")
-    print_results(run(args.forward, args.shaft, args.seed, kw), args.json)
+    try:
+        res = run(args.forward, args.shaft, args.seed, kw)
+    except (TypeError, ValueError) as exc:  # a bad speed or env argument, before the run
+        ap.error(str(exc))
+    print_results(res, args.json)
     return 0
 
 

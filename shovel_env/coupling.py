@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from shovel_env import geometry, regression
+from shovel_env._io import is_real
 from shovel_env.linkage import Linkage
 
 #: Bin walls that act on the soil. The start of the bin is a free face: the knife sweeps
@@ -75,8 +76,14 @@ class TimeSteps:
     def __post_init__(self) -> None:
         for name in ("control_dt_s", "multibody_dt_s"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} = {v!r} must be a positive finite time in s")
+        if self.control_dt_s > 10.0:
+            raise ValueError(f"control_dt_s = {self.control_dt_s!r} must be at most 10 s")
+        if self.multibody_dt_s < 1e-5:
+            raise ValueError(
+                f"multibody_dt_s = {self.multibody_dt_s!r} must be at least 1e-5 s (a smaller "
+                "step only multiplies the work: the DEM and pymunk take their own substeps)")
         if self.multibody_dt_s > 2e-3:
             raise ValueError(
                 f"multibody_dt_s = {self.multibody_dt_s!r} must be at most 2e-3 s (the soil's "
@@ -286,6 +293,58 @@ class RegressionBackend(_Backend):
         )
 
 
+def check_dem_options(
+    soil_params: str | Any = DEFAULT_SOIL_PARAMS,
+    bed_seed: int = 0,
+    side_restraint: bool | dict | None = True,
+    end_wall: bool | None = None,
+    dem_dt_s: float | str | None = "stable",
+    loose_displacement_m: float | None = None,
+) -> Any:
+    """Check the DEM backend's soil options (raising ValueError naming the argument, its
+    value and what is allowed) and return the soil parameter set (a ``soil.SoilParams``;
+    ``None`` when ``soil_params`` is the default name and :mod:`soil` has not been
+    imported for anything else). The env calls it for the regression backend too, where
+    the options have no effect, so that a mistake is caught whichever backend runs."""
+    if loose_displacement_m is not None and not (
+            is_real(loose_displacement_m) and math.isfinite(loose_displacement_m)
+            and 0 < loose_displacement_m <= 0.1):
+        raise ValueError(f"loose_displacement_m = {loose_displacement_m!r} must be None "
+                         "(one particle radius) or in (0, 0.1] m")
+    if (isinstance(bed_seed, bool) or not isinstance(bed_seed, (int, np.integer))
+            or bed_seed < 0):
+        raise ValueError(f"bed_seed = {bed_seed!r} must be an integer >= 0")
+    if side_restraint is not None and not isinstance(side_restraint, (bool, dict)):
+        raise ValueError(
+            f"side_restraint = {side_restraint!r} must be True, False or a dict of "
+            "soil.SideRestraint arguments")
+    if end_wall is not None and not isinstance(end_wall, bool):
+        raise ValueError(f"end_wall = {end_wall!r} must be None, True or False")
+    ok = dem_dt_s is None or dem_dt_s == "stable" or (
+        is_real(dem_dt_s) and math.isfinite(dem_dt_s) and dem_dt_s > 0)
+    if not ok:
+        raise ValueError(
+            f"dem_dt_s = {dem_dt_s!r} must be None, 'stable' or a time step in seconds > 0")
+    if soil_params == DEFAULT_SOIL_PARAMS and not isinstance(side_restraint, dict):
+        import sys
+
+        if "soil" not in sys.modules:  # keep the regression backend free of numba
+            return None
+    import soil
+
+    if isinstance(side_restraint, dict):
+        try:
+            soil.SideRestraint(**{"strip_width_m": 0.15, **side_restraint})
+        except TypeError as exc:
+            raise ValueError(f"side_restraint = {side_restraint!r}: {exc}") from None
+    if isinstance(soil_params, soil.SoilParams):
+        return soil_params
+    if isinstance(soil_params, str) and soil_params in soil.param_set_names():
+        return soil.get_params(soil_params)
+    raise ValueError(f"soil_params = {soil_params!r} must be a parameter set name "
+                     f"({', '.join(soil.param_set_names())}) or a soil.SoilParams")
+
+
 class DemBackend(_Backend):
     """The pymunk linkage coupled both ways to the bonded-particle soil."""
 
@@ -308,26 +367,13 @@ class DemBackend(_Backend):
     ) -> None:
         import soil  # the DEM is only needed by this backend
 
-        if loose_displacement_m is not None and not (
-                isinstance(loose_displacement_m, (int, float))
-                and math.isfinite(loose_displacement_m) and 0 < loose_displacement_m <= 0.1):
-            raise ValueError(f"loose_displacement_m = {loose_displacement_m!r} must be None "
-                             "(one particle radius) or in (0, 0.1] m")
+        self.params = check_dem_options(soil_params, bed_seed, side_restraint, end_wall,
+                                        dem_dt_s, loose_displacement_m)
         #: Displacement from its bed position at which a particle counts as loosened (m);
         #: None: LOOSE_DISPLACEMENT_RADII of its own radius.
         self.loose_displacement_m = loose_displacement_m
 
         super().__init__(linkage_kwargs, steps, bin_length_m, drive)
-        if isinstance(soil_params, soil.SoilParams):
-            self.params = soil_params
-        elif isinstance(soil_params, str):
-            self.params = soil.get_params(soil_params)
-        else:
-            raise ValueError(f"soil_params={soil_params!r} must be a parameter set name "
-                             f"({', '.join(soil.param_set_names())}) or a soil.SoilParams")
-        if (isinstance(bed_seed, bool) or not isinstance(bed_seed, (int, np.integer))
-                or bed_seed < 0):
-            raise ValueError(f"bed_seed = {bed_seed!r} must be an integer >= 0")
         #: Seed of the bed's deposition (the template's key with the parameters).
         self.bed_seed = int(bed_seed)
         self.bed = soil.build_bed(
@@ -354,17 +400,11 @@ class DemBackend(_Backend):
         #: The soil beside the knife's strip (soil.SideRestraint), strip width = the
         #: knife's widest segment; ``side_restraint`` True takes its defaults, a dict
         #: overrides them; False/None runs the bare plane bed.
-        if not isinstance(side_restraint, (bool, dict)) and side_restraint is not None:
-            raise ValueError(
-                f"side_restraint = {side_restraint!r} must be True, False or a dict of "
-                "soil.SideRestraint arguments")
         opts = side_restraint if isinstance(side_restraint, dict) else {}
         self.side = (
             soil.SideRestraint(**{"strip_width_m": float(np.max(knife_w)), **opts})
             if isinstance(side_restraint, dict) or side_restraint else None
         )
-        if end_wall is not None and not isinstance(end_wall, bool):
-            raise ValueError(f"end_wall = {end_wall!r} must be None, True or False")
         #: Walls acting on the soil: ``end_wall`` None takes SOIL_WALLS with the side
         #: restraint and SOIL_WALLS_BARE without; True/False forces the wall at the end.
         if end_wall is None:
@@ -373,11 +413,6 @@ class DemBackend(_Backend):
             self.walls = SOIL_WALLS_BARE if end_wall else SOIL_WALLS
         #: DEM step: "stable" each bed's stability limit (default), None the a priori step
         #: (smaller, slower, smaller collision errors; docs/soil.md "Time step"), or seconds.
-        ok = dem_dt_s is None or dem_dt_s == "stable" or (
-            isinstance(dem_dt_s, (int, float)) and math.isfinite(dem_dt_s) and dem_dt_s > 0)
-        if not ok:
-            raise ValueError(
-                f"dem_dt_s = {dem_dt_s!r} must be None, 'stable' or a time step in seconds > 0")
         self.dem_dt_s = dem_dt_s
         self.sim = None
         self._rng = None

@@ -30,9 +30,11 @@ from typing import Any
 import numpy as np
 
 from shovel_env._io import (
+    check_output_path,
     constant_episode_kwargs,
     constant_episode_parser,
     parse_env_kwargs,
+    positive_float,
     print_results,
 )
 
@@ -61,6 +63,7 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
         first = np.zeros(len(x0), dtype=bool)
         disp = np.zeros((len(x0), 2))
         rel = np.zeros(len(x0))
+        u.check_setpoints(forward_mps, shaft_rpm)
         action = u.setpoints_to_action(forward_mps, shaft_rpm)
         terminated = truncated = False
         while not (terminated or truncated):
@@ -134,6 +137,7 @@ def bond_breaks(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int =
         mid = 0.5 * (b.bed_xy[ij[:, 0]] + b.bed_xy[ij[:, 1]])
         deep = -mid[:, 1] > below_mm * 1e-3
         status = b.sim.bond_status
+        u.check_setpoints(forward_mps, shaft_rpm)
         action = u.setpoints_to_action(forward_mps, shaft_rpm)
         dt = b.steps.multibody_dt_s
         tip0 = _tip(u)
@@ -202,6 +206,7 @@ def frames(path: str, times_ms: list[int], forward_mps: float = 0.45,
         env.reset(seed=seed)
         b = u.sim
         ij = b.sim.bond_ij
+        u.check_setpoints(forward_mps, shaft_rpm)
         action = u.setpoints_to_action(forward_mps, shaft_rpm)
         history = {}
         t = 0
@@ -253,7 +258,7 @@ def frames(path: str, times_ms: list[int], forward_mps: float = 0.45,
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     ap = constant_episode_parser("python -m shovel_env.deep_soil", __doc__.split("\n")[0])
-    ap.add_argument("--below-mm", type=float, default=130.0,
+    ap.add_argument("--below-mm", type=positive_float, default=130.0,
                     help="follow particles whose bed bottom (bonds whose bed midpoint) is "
                     "deeper than this (mm)")
     ap.add_argument("--breaks", action="store_true",
@@ -268,10 +273,19 @@ def main(argv: list[str] | None = None) -> int:
             times = [int(t) for t in args.frame_times_ms.split(",")]
         except ValueError:
             ap.error(f"--frame-times-ms {args.frame_times_ms!r} must be integers, comma-separated")
-        frames(args.frames, times, args.forward, args.shaft, args.seed, kw)
-        return 0
-    fn = bond_breaks if args.breaks else run
-    print_results(fn(args.forward, args.shaft, args.seed, args.below_mm, kw), args.json)
+        try:
+            check_output_path(args.frames, "--frames")
+        except ValueError as exc:
+            ap.error(str(exc))
+    try:  # a bad speed or env argument is refused before the run
+        if args.frames:
+            frames(args.frames, times, args.forward, args.shaft, args.seed, kw)
+            return 0
+        fn = bond_breaks if args.breaks else run
+        res = fn(args.forward, args.shaft, args.seed, args.below_mm, kw)
+    except (TypeError, ValueError) as exc:
+        ap.error(str(exc))
+    print_results(res, args.json)
     return 0
 
 

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from shovel_env._io import is_real
 from shovel_env.coupling import (
     COLUMN_WIDTH_M,
     DEFAULT_SOIL_PARAMS,
@@ -17,6 +18,7 @@ from shovel_env.coupling import (
     RegressionBackend,
     StepRecord,
     TimeSteps,
+    check_dem_options,
 )
 from shovel_env.shapes import SHAPES
 
@@ -191,11 +193,11 @@ class ShovelSoilEnv(gym.Env):
         self.shaft_range = _check_range_pair(
             "shaft_speed_range_rpm", shaft_speed_range_rpm, MACHINE_SHAFT_RPM, "r/min"
         )
-        if not (isinstance(soil_variation, (int, float)) and 0.0 <= soil_variation <= 1.0):
+        if not (is_real(soil_variation) and 0.0 <= soil_variation <= 1.0):
             raise ValueError(f"soil_variation = {soil_variation!r} must be in [0, 1]")
-        if not (isinstance(bin_length_m, (int, float)) and 0.5 <= bin_length_m <= 20.0):
+        if not (is_real(bin_length_m) and 0.5 <= bin_length_m <= 20.0):
             raise ValueError(f"bin_length_m = {bin_length_m!r} must be in [0.5, 20] m")
-        if not (isinstance(bin_depth_m, (int, float)) and 0.15 <= bin_depth_m <= 0.5):
+        if not (is_real(bin_depth_m) and 0.15 <= bin_depth_m <= 0.5):
             raise ValueError(f"bin_depth_m = {bin_depth_m!r} must be in [0.15, 0.5] m")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -230,6 +232,9 @@ class ShovelSoilEnv(gym.Env):
                 loose_displacement_m=loose_displacement_m,
             )
         else:
+            # the DEM options have no effect here, but a mistake in them is still an error
+            check_dem_options(soil_params, bed_seed, side_restraint, end_wall, dem_dt_s,
+                              loose_displacement_m)
             self.sim = RegressionBackend(linkage_kwargs, self.steps, bin_length_m, drive)
         self.backend = backend
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -242,14 +247,36 @@ class ShovelSoilEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     def action_to_setpoints(self, action: np.ndarray) -> tuple[float, float]:
-        """Map an action in [-1, 1]^2 to (forward m/s, shaft r/min)."""
-        a = (np.asarray(action, dtype=np.float64) + 1.0) * 0.5
+        """Map an action in [-1, 1]^2 to (forward m/s, shaft r/min); a non-finite action or
+        one of another shape raises ValueError."""
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,) or not np.isfinite(a).all():
+            raise ValueError(f"action = {action!r} must be two finite numbers")
+        a = (a + 1.0) * 0.5
         f = self.forward_range[0] + a[0] * (self.forward_range[1] - self.forward_range[0])
         n = self.shaft_range[0] + a[1] * (self.shaft_range[1] - self.shaft_range[0])
         return float(f), float(n)
 
+    def check_setpoints(self, forward_mps: float, shaft_rpm: float) -> None:
+        """Raise ValueError unless both speeds are finite numbers within this env's
+        ``forward_speed_range_mps`` (m/s) and ``shaft_speed_range_rpm`` (r/min): the check
+        of the commands that run an episode at constant speeds, which would otherwise be
+        clipped by :meth:`step` and reported under the values asked for."""
+        for name, v, (lo, hi), unit in (("forward_mps", forward_mps, self.forward_range, "m/s"),
+                                        ("shaft_rpm", shaft_rpm, self.shaft_range, "r/min")):
+            tol = 1e-9 * (hi - lo)
+            if not (is_real(v) and math.isfinite(v) and lo - tol <= v <= hi + tol):
+                raise ValueError(f"{name} = {v!r} must be within this env's range "
+                                 f"[{lo:g}, {hi:g}] {unit}")
+
     def setpoints_to_action(self, forward_mps: float, shaft_rpm: float) -> np.ndarray:
-        """Inverse of ``action_to_setpoints``: the action that commands these speeds."""
+        """Inverse of ``action_to_setpoints``: the action that commands these speeds
+        (outside [-1, 1] for speeds outside the ranges; :meth:`step` clips and counts it).
+        Non-finite speeds raise ValueError."""
+        if not (is_real(forward_mps) and is_real(shaft_rpm)
+                and math.isfinite(forward_mps) and math.isfinite(shaft_rpm)):
+            raise ValueError(f"forward_mps = {forward_mps!r}, shaft_rpm = {shaft_rpm!r} must "
+                             "be finite numbers (m/s, r/min)")
         f = (
             2.0
             * (forward_mps - self.forward_range[0])
@@ -325,7 +352,11 @@ class ShovelSoilEnv(gym.Env):
         """Run one control step at the commanded set-points."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=np.float64)
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(f"action = {action!r} has dtype {raw.dtype}; expected two real "
+                             "numbers in [-1, 1]")
+        a = raw.astype(np.float64)
         if a.shape != (2,):
             raise ValueError(f"action has shape {a.shape}; expected (2,) in [-1, 1]")
         if not np.all(np.isfinite(a)):
@@ -426,10 +457,10 @@ REWARD_TERMS = ("torque", "bending", "time", "progress", "untilled")
 def _check_range_pair(
     name: str, value: tuple[float, float], allowed: tuple[float, float], unit: str
 ) -> tuple[float, float]:
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r} must be a pair (min, max) in {unit}") from None
+    if not (isinstance(value, (tuple, list, np.ndarray)) and len(value) == 2
+            and all(is_real(v) for v in value)):
+        raise ValueError(f"{name} = {value!r} must be a pair of numbers (min, max) in {unit}")
+    lo, hi = (float(v) for v in value)
     if not (math.isfinite(lo) and math.isfinite(hi) and allowed[0] <= lo < hi <= allowed[1]):
         raise ValueError(
             f"{name} = {value!r} must satisfy {allowed[0]:g} <= min < max <= {allowed[1]:g} {unit} "

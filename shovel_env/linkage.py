@@ -47,6 +47,7 @@ import numpy as np
 import pymunk
 
 from shovel_env import geometry
+from shovel_env._io import is_real
 from shovel_env.shapes import SHAPES, STEEL_DENSITY_KG_M3, Knife, make_knife
 
 GRAVITY_MPS2 = 9.81
@@ -71,12 +72,9 @@ SHAFT_RANGE_RPM = (0.0, 200.0)
 
 
 def _check_range(name: str, value: float, lo: float, hi: float, unit: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{name} = {value!r} is not a number; allowed {lo:g}..{hi:g} {unit}"
-        ) from None
+    if not is_real(value):
+        raise ValueError(f"{name} = {value!r} is not a number; allowed {lo:g}..{hi:g} {unit}")
+    v = float(value)
     if not (math.isfinite(v) and lo <= v <= hi):
         raise ValueError(f"{name} = {value!r} is outside the allowed range {lo:g}..{hi:g} {unit}")
     return v

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shovel_env._io import save_figure
+from shovel_env._io import positive_float, save_figure
 from shovel_env.linkage import Linkage
 from shovel_env.shapes import SHAPES
 
@@ -144,14 +144,18 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--working-depth-mm", type=float, default=100.0)
     ap.add_argument("--forward-mps", type=float, default=0.45)
     ap.add_argument("--shaft-rpm", type=float, default=140.0)
-    ap.add_argument("--turns", type=float, default=3.0)
+    ap.add_argument("--turns", type=positive_float, default=3.0)
     args = ap.parse_args(argv)
-    link = Linkage(
-        crank_length_mm=args.crank_length_mm,
-        shovel_length_mm=args.shovel_length_mm,
-        shovel_shape=args.shovel_shape,
-        working_depth_mm=args.working_depth_mm,
-    )
+    try:
+        link = Linkage(
+            crank_length_mm=args.crank_length_mm,
+            shovel_length_mm=args.shovel_length_mm,
+            shovel_shape=args.shovel_shape,
+            working_depth_mm=args.working_depth_mm,
+        )
+        link.set_speeds(args.forward_mps, args.shaft_rpm)
+    except ValueError as exc:
+        ap.error(str(exc))
     rec = simulate(link, args.forward_mps, args.shaft_rpm, turns=args.turns)
     title = (
         f"crank {args.crank_length_mm:g} mm, knife {args.shovel_length_mm:g} mm, "

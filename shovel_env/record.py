@@ -23,7 +23,7 @@ from shovel_env._io import atomic_write
 def main(argv: list[str] | None = None) -> Path:
     """Command-line entry point; returns the written path."""
     from agents.policies import ConstantPolicy, LoadFeedbackPolicy, RandomPolicy, SB3Policy
-    from shovel_env._io import parse_kv
+    from shovel_env._io import check_output_path, int_at_least, parse_env_kwargs
 
     ap = argparse.ArgumentParser(description="record an episode to GIF or MP4")
     ap.add_argument("--out", type=Path, default=Path("episode.gif"))
@@ -31,9 +31,9 @@ def main(argv: list[str] | None = None) -> Path:
     ap.add_argument("--forward-mps", type=float, default=0.45)
     ap.add_argument("--shaft-rpm", type=float, default=140.0)
     ap.add_argument("--backend", default="dem", choices=["dem", "regression"])
-    ap.add_argument("--max-steps", type=int, default=200)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--fps", type=int, default=10)
+    ap.add_argument("--max-steps", type=int_at_least(1), default=200)
+    ap.add_argument("--seed", type=int_at_least(0), default=0)
+    ap.add_argument("--fps", type=int_at_least(1), default=10)
     ap.add_argument("--env-kwargs", nargs="*", default=None)
     args = ap.parse_args(argv)
     if args.out.suffix.lower() not in (".gif", ".mp4"):
@@ -42,9 +42,17 @@ def main(argv: list[str] | None = None) -> Path:
         import imageio.v2 as imageio
     except ImportError as exc:
         raise SystemExit("recording needs imageio: pip install 'shovel-soil[render]'") from exc
-    kw = parse_kv(args.env_kwargs)
+    kw = parse_env_kwargs(ap, args.env_kwargs)
+    if "render_mode" in kw:
+        ap.error("--env-kwargs render_mode: the recording sets render_mode='rgb_array' itself")
     kw["backend"] = args.backend
-    env = gym.make("ShovelSoil-v0", render_mode="rgb_array", **kw)
+    try:
+        check_output_path(args.out, "--out")
+        env = gym.make("ShovelSoil-v0", render_mode="rgb_array", **kw)
+        if args.policy == "constant":
+            env.unwrapped.check_setpoints(args.forward_mps, args.shaft_rpm)
+    except (TypeError, ValueError) as exc:
+        ap.error(str(exc))
     if args.policy == "constant":
         pol = ConstantPolicy(args.forward_mps, args.shaft_rpm)
     elif args.policy == "random":

@@ -61,7 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from shovel_env._io import save_figure, write_json, write_text
+from shovel_env._io import check_output_path, save_figure, write_json, write_text
 from shovel_env._pool import pool_map
 from shovel_env.coupling import DEFAULT_SOIL_PARAMS
 from shovel_env.regression import PAPER_OPTIMUM, TABLE6
@@ -1329,16 +1329,20 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from soil.calibrate import number_items
 
+    if args.jobs < 1:
+        ap.error(f"--jobs {args.jobs} must be at least 1")
     try:
         links = number_items(args.links, "--links", "NAME")
         cfg = settings(args.quick, args.seeds, args.dense_runs, links)
+        if links:  # the links are checked (with the design) before any episode runs
+            from shovel_env.env import ShovelSoilEnv
+
+            ShovelSoilEnv(backend="regression", **links)
+        out = check_output_path(args.out, "--out", is_dir=True)
     except ValueError as exc:
         ap.error(str(exc))
-    out = Path(args.out)
     prog = Progress(_total_episodes(cfg))
     try:
-        if args.jobs < 1:
-            ap.error(f"--jobs {args.jobs} must be at least 1")
         report, traces = validate(cfg, prog, jobs=args.jobs)
     finally:
         prog.close()

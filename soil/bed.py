@@ -40,7 +40,7 @@ import numpy as np
 
 from . import layout as L
 from .grid import neighbour_pairs
-from .params import RADIUS_CLIP_SIGMAS, SoilParams
+from .params import RADIUS_CLIP_SIGMAS, SoilParams, is_real
 
 BED_FORMAT = 1
 FILL_FACTOR = 1.35
@@ -340,16 +340,19 @@ def build_bed(
     """
     if not isinstance(params, SoilParams):
         raise ValueError(f"params={params!r} must be a soil.SoilParams")
-    if not (isinstance(length_m, (int, float)) and 0 < length_m <= 20):
+    if not (is_real(length_m) and 0 < length_m <= 20):
         raise ValueError(f"length_m={length_m!r} must be in (0, 20]")
-    if not (isinstance(depth_m, (int, float)) and 0 < depth_m <= 2):
+    if not (is_real(depth_m) and 0 < depth_m <= 2):
         raise ValueError(f"depth_m={depth_m!r} must be in (0, 2]")
     if length_m < 8 * params.radius_m or depth_m < 6 * params.radius_m:
         raise ValueError(
             f"length_m={length_m!r}, depth_m={depth_m!r}: the bin must be at least 8 and 6 "
             f"particle radii ({params.radius_m} m) long and deep"
         )
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed={seed!r} must be an integer >= 0")
     seed = int(seed)
+    length_m, depth_m = float(length_m), float(depth_m)
     key = bed_key(params, length_m, depth_m, seed)
     path = template_path(key, Path(directory) if directory is not None else None)
     if cache and path.exists():

@@ -289,6 +289,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="the env's soil: paper_table3, side restraint, floor only, "
                          "stable DEM step (implies --params paper_table3)")
     a = ap.parse_args(argv)
+    for flag, v in (("--duration", a.duration), ("--baseline-duration", a.baseline_duration)):
+        if not (math.isfinite(v) and v > 0):
+            ap.error(f"{flag} {v!r} must be a finite number of seconds > 0")
+    if a.repeats < 1:
+        ap.error(f"--repeats {a.repeats} must be at least 1")
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     if a.env_soil and a.params not in ("sandy_clay_loam", "paper_table3"):
         ap.error(f"--env-soil runs paper_table3, not --params {a.params}")

@@ -325,6 +325,8 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--param: {exc}")
     if not 0.0 < a.max_strain <= 0.5:
         ap.error(f"--max-strain {a.max_strain!r} must be in (0, 0.5]")
+    if a.seeds < 1:
+        ap.error(f"--seeds {a.seeds} must be at least 1")
     t0 = time.perf_counter()
     if a.test == "direct-shear":
         kw = dict(w=0.1, h=0.06, distance=0.003) if a.quick else {}
@@ -340,9 +342,14 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 dt = float(a.dt_s)
             except ValueError:
+                dt = math.nan
+            if not (math.isfinite(dt) and dt > 0):
                 ap.error(f"--dt-s {a.dt_s!r} must be 'default', 'stable' or seconds > 0")
         kw = dict(speeds=(1.0,), phases=2) if a.quick else {}
-        out = restitution(p, dt, **kw)
+        try:
+            out = restitution(p, dt, **kw)
+        except ValueError as exc:  # a step above the stable one
+            ap.error(f"--dt-s {a.dt_s!r}: {exc}")
     else:
         out = repose(p, w=0.08, h=0.1, settle_s=0.2) if a.quick else repose(p)
     out["wall_s"] = time.perf_counter() - t0

@@ -33,6 +33,7 @@ import functools
 import hashlib
 import json
 import math
+import numbers
 
 from .laws import alpha_for_restitution, effective_moduli
 
@@ -44,6 +45,12 @@ BOND_FRACTION = 0.7
 BONDS_PER_PARTICLE_MAX = 8
 #: Normal-distribution radii are clipped to mean * (1 +- RADIUS_CLIP_SIGMAS * spread).
 RADIUS_CLIP_SIGMAS = 2.0
+
+
+def is_real(value: object) -> bool:
+    """True for a real number (int, float, numpy integer or floating scalar), False for
+    bool, strings and anything else."""
+    return isinstance(value, numbers.Real) and type(value).__name__ not in ("bool", "bool_")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,12 +109,12 @@ class SoilParams:
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}={v!r} must be a finite number > 0")
 
         def within(name: str, lo: float, hi: float, lo_open: bool = False) -> None:
             v = getattr(self, name)
-            ok = isinstance(v, (int, float)) and math.isfinite(v) and v <= hi
+            ok = is_real(v) and math.isfinite(v) and v <= hi
             ok = ok and (v > lo if lo_open else v >= lo)
             if not ok:
                 br = "(" if lo_open else "["
@@ -145,6 +152,11 @@ class SoilParams:
             raise ValueError(
                 f"bonding_radius_m={self.bonding_radius_m!r} must be >= radius_m={self.radius_m!r}"
             )
+        # numpy scalars become plain floats (the template key is their JSON)
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if is_real(v) and type(v) is not float:
+                object.__setattr__(self, f.name, float(v))
 
     # ---------------------------------------------------------------- derived values
     @property
@@ -275,6 +287,10 @@ def get_params(name: str = "sandy_clay_loam", **overrides) -> SoilParams:
     """
     if name not in _SETS:
         raise ValueError(f"name={name!r} must be one of {sorted(_SETS)}")
+    fields = {f.name for f in dataclasses.fields(SoilParams)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise ValueError(f"unknown soil parameter(s) {unknown}; the fields are {sorted(fields)}")
     p = _SETS[name]
     return p.replace(**overrides) if overrides else p
 

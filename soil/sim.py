@@ -13,7 +13,7 @@ from . import layout as L
 from ._jit import set_threads
 from .grid import grid_params
 from .pairs import REV_SLOTS, REVLEN, ROW_SLOTS, ROWLEN, bond_rows, flat_pairs, load_rows
-from .params import BOND_FRACTION, RAYLEIGH_FRACTION, SoilParams
+from .params import BOND_FRACTION, RAYLEIGH_FRACTION, SoilParams, is_real
 from .stability import BondNetwork
 from .step import advance_kernel, full_rebuild, refresh_active
 from .tools import Loads, Tool, pack_tools, reduce_loads
@@ -122,14 +122,17 @@ class SideRestraint:
             ("damping_ratio", self.damping_ratio, 0.0, 1.0, True),
         )
         for name, v, lo, hi, lo_ok in checks:
-            ok = isinstance(v, (int, float)) and math.isfinite(v) and v <= hi
+            ok = is_real(v) and math.isfinite(v) and v <= hi
             ok = ok and (v >= lo if lo_ok else v > lo)
+            if name == "friction_angle_deg":
+                ok = ok and v < hi  # tan(phi) grows without bound towards 90 deg
             if not ok:
-                rng = f"[{lo}, {hi}]" if lo_ok else f"({lo}, {hi}]"
+                close = ")" if name == "friction_angle_deg" else "]"
+                rng = f"[{lo}, {hi}{close}" if lo_ok else f"({lo}, {hi}{close}"
                 raise ValueError(f"SideRestraint {name}={v!r} must be in {rng}")
+            object.__setattr__(self, name, float(v))
         d_f = self.failure_displacement_m
-        if d_f is not None and not (isinstance(d_f, (int, float)) and math.isfinite(d_f)
-                                    and d_f > 0):
+        if d_f is not None and not (is_real(d_f) and math.isfinite(d_f) and d_f > 0):
             raise ValueError(
                 f"SideRestraint failure_displacement_m={d_f!r} must be None or in (0, inf)")
         if not isinstance(self.floor_bond, bool):
@@ -202,9 +205,9 @@ class SoilSim:
         set_threads(threads)
         # the parallel driver only when asked for (deposition, tests, the env: serial)
         self.threads = 1 if threads is None else int(threads)
-        if not (np.isfinite(variation) and 0.0 <= variation <= 1.0):
+        if not (is_real(variation) and math.isfinite(variation) and 0.0 <= variation <= 1.0):
             raise ValueError(f"variation={variation!r} must be in [0, 1]")
-        if not (isinstance(retire_margin_m, (int, float)) and math.isfinite(retire_margin_m)
+        if not (is_real(retire_margin_m) and math.isfinite(retire_margin_m)
                 and retire_margin_m > 0.0):
             raise ValueError(f"retire_margin_m={retire_margin_m!r} must be a finite length > 0 m")
         self.retire_margin_m = float(retire_margin_m)
@@ -219,7 +222,7 @@ class SoilSim:
         nb = bed.bond_ij.shape[0]
         # None: the a priori step; "stable": the limit; else a fixed step (s)
         if not (dt_s is None or dt_s == "stable" or (
-                isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0)):
+                is_real(dt_s) and math.isfinite(dt_s) and dt_s > 0)):
             raise ValueError(f"dt_s={dt_s!r} must be None, 'stable' or a finite number > 0")
         self._dt_requested = dt_s
         # -- soil variation along x at each bond's midpoint
@@ -386,8 +389,7 @@ class SoilSim:
 
         The same field evaluated at the particles' bed positions is left in
         ``self._particle_scale`` (for the side restraint)."""
-        if not (isinstance(variation, (int, float)) and np.isfinite(variation)
-                and 0.0 <= variation <= 1.0):
+        if not (is_real(variation) and math.isfinite(variation) and 0.0 <= variation <= 1.0):
             raise ValueError(f"variation={variation!r} must be in [0, 1]")
         bed = self.bed
         nb = bed.bond_ij.shape[0]
@@ -480,9 +482,12 @@ class SoilSim:
         of bonds and side ties (explicit limit of a damped oscillator). Bonds and ties only
         break, which cannot raise omega. Without bonds or ties only the Rayleigh term acts.
         """
+        if not (is_real(stiffness_scale) and math.isfinite(stiffness_scale)
+                and stiffness_scale >= 1.0):
+            raise ValueError(f"stiffness_scale={stiffness_scale!r} must be a finite number >= 1")
         p = self.params
         dt = RAYLEIGH_FRACTION * p.rayleigh_time_s()
-        omega = self.omega_bonds_rad_s * math.sqrt(max(stiffness_scale, 1.0))
+        omega = self.omega_bonds_rad_s * math.sqrt(stiffness_scale)
         if omega > 0.0:
             z = p.bond_damping
             if self.side.shape[0]:
@@ -533,7 +538,7 @@ class SoilSim:
             :class:`soil.Loads`, time averages over the interval scaled to the real widths.
         """
         nt = len(self.tools)
-        if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s)):
+        if not (is_real(duration_s) and math.isfinite(duration_s)):
             raise ValueError(f"duration_s={duration_s!r} must be a finite number > 0")
         if duration_s <= 0:
             raise ValueError(f"duration_s={duration_s!r} must be > 0")

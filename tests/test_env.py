@@ -222,6 +222,12 @@ def test_bad_actions() -> None:
     for bad in ([np.nan, 0.0], [0.0, np.inf], [0.0], [[0.0, 0.0]]):
         with pytest.raises(ValueError, match="action"):
             env.step(np.array(bad, dtype=np.float32))
+    # not numbers: strings, complex, objects and booleans are refused, not converted
+    for bad in ("ab", ["0.5", "0.5"], np.array([1 + 1j, 0]), {"a": 1}, [True, False]):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+    env.step([0.1, 0.2])  # a list of floats is an action
+    env.step(np.array([0, 1], dtype=np.int64))
     *_, info = env.step(np.array([1.5, -3.0], dtype=np.float32))
     assert info["action_clipped"] == 2
     *_, info = env.step(np.array([0.2, -0.3], dtype=np.float32))
@@ -239,11 +245,52 @@ def test_bad_actions() -> None:
         (dict(rod_length_mm=600), "rod_length_mm"),
         (dict(rocker_length_mm=160, frame_length_mm=480), "not Grashof"),
         (dict(control_dt_s=0.1005), "control_dt_s"),
+        (dict(control_dt_s=1000.0), "control_dt_s"),
+        (dict(multibody_dt_s=1e-9), "multibody_dt_s"),
+        (dict(crank_length_mm="155"), "crank_length_mm"),
+        (dict(soil_variation=True), "soil_variation"),
+        (dict(bin_length_m=True), "bin_length_m"),
+        (dict(forward_speed_range_mps={0.1: 1, 0.3: 2}), "forward_speed_range_mps"),
+        (dict(forward_speed_range_mps=("0.1", "0.3")), "forward_speed_range_mps"),
+        # the DEM options are checked with the regression backend too
+        (dict(bed_seed=-1), "bed_seed"),
+        (dict(soil_params="nosuch"), "soil_params"),
+        (dict(side_restraint="yes"), "side_restraint"),
+        (dict(side_restraint={"nokey": 1}), "side_restraint"),
+        (dict(end_wall="x"), "end_wall"),
+        (dict(dem_dt_s=-1), "dem_dt_s"),
+        (dict(loose_displacement_m=-1), "loose_displacement_m"),
     ],
 )
 def test_bad_kwargs(kwargs: dict, fragment: str) -> None:
     with pytest.raises(ValueError, match=fragment):
         gym.make("ShovelSoil-v0", **{"backend": "regression", **kwargs})
+
+
+def test_numpy_scalars_are_numbers() -> None:
+    env = gym.make("ShovelSoil-v0", backend="regression", soil_variation=np.float32(0.25),
+                   crank_length_mm=np.float32(160.0), bin_length_m=np.int64(3),
+                   control_dt_s=np.float32(0.1),
+                   forward_speed_range_mps=np.array([0.1, 0.3], dtype=np.float32))
+    u = env.unwrapped
+    assert u.soil_variation == pytest.approx(0.25)
+    assert u.forward_range == pytest.approx((0.1, 0.3))
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+
+
+def test_setpoint_checks() -> None:
+    u = gym.make("ShovelSoil-v0", backend="regression",
+                 shaft_speed_range_rpm=(65, 140)).unwrapped
+    u.check_setpoints(0.45, 140.0)  # the range's ends are inside
+    for v, n, name in ((0.05, 100.0, "forward_mps"), (0.3, 150.0, "shaft_rpm"),
+                       (math.nan, 100.0, "forward_mps"), (0.3, "100", "shaft_rpm")):
+        with pytest.raises(ValueError, match=name):
+            u.check_setpoints(v, n)
+    with pytest.raises(ValueError, match="forward_mps"):
+        u.setpoints_to_action(math.nan, 100.0)
+    with pytest.raises(ValueError, match="action"):
+        u.action_to_setpoints([math.nan, 0.0])
 
 
 def test_action_mapping_and_time_steps() -> None:

@@ -41,10 +41,47 @@ def test_unknown_set():
         soil.get_params("clay")
 
 
+def test_unknown_field_lists_the_fields():
+    with pytest.raises(ValueError, match="nosuch.*radius_m"):
+        soil.get_params("paper_table3", nosuch=1.0)
+
+
+def test_numpy_scalars_accepted_bools_refused():
+    p = soil.get_params("paper_table3", radius_m=np.float32(0.008), bonding_radius_m=0.00856)
+    assert type(p.radius_m) is float  # stored as a float: the template key is JSON
+    assert p.key() == soil.get_params("paper_table3", radius_m=float(np.float32(0.008)),
+                                      bonding_radius_m=0.00856).key()
+    with pytest.raises(ValueError, match="radius_m"):
+        soil.get_params("paper_table3", radius_m=True, bonding_radius_m=2.0)
+    side = soil.SideRestraint(strip_width_m=np.float32(0.15))
+    assert type(side.strip_width_m) is float
+    for bad in (dict(strip_width_m=True), dict(strip_width_m=0.15, friction_angle_deg=60.0)):
+        with pytest.raises(ValueError, match="SideRestraint"):
+            soil.SideRestraint(**bad)
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True, "0"])
+def test_bad_bed_seed(seed, tmp_path):
+    with pytest.raises(ValueError, match="seed"):
+        soil.build_bed(soil.get_params(), length_m=0.3, depth_m=0.08, seed=seed,
+                       directory=tmp_path)
+
+
 @pytest.fixture(scope="module")
 def small_bed(tmp_path_factory):
     d = tmp_path_factory.mktemp("cache")
     return soil.build_bed(soil.get_params(), length_m=0.3, depth_m=0.08, seed=1, directory=d)
+
+
+def test_stable_dt_scale_checked(small_bed):
+    sim = soil.SoilSim(small_bed)
+    for bad in (math.nan, 0.5, -1.0):
+        with pytest.raises(ValueError, match="stiffness_scale"):
+            sim.stable_dt_s(bad)
+    # bonds 100 times stiffer: the bond term, not the Rayleigh one, sets the limit
+    assert sim.stable_dt_s(np.float32(100.0)) < sim.stable_dt_s(1.0)
+    with pytest.raises(ValueError, match="variation"):
+        soil.SoilSim(small_bed, variation="0.1")
 
 
 def test_dt_above_stable_raises(small_bed):
