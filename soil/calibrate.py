@@ -327,6 +327,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--max-strain {a.max_strain!r} must be in (0, 0.5]")
     if a.seeds < 1:
         ap.error(f"--seeds {a.seeds} must be at least 1")
+    if a.dt_s != "default" and a.test != "restitution":
+        ap.error(f"--dt-s applies to the restitution test only, not {a.test}")
     t0 = time.perf_counter()
     if a.test == "direct-shear":
         kw = dict(w=0.1, h=0.06, distance=0.003) if a.quick else {}

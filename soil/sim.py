@@ -195,6 +195,8 @@ class SoilSim:
         side: SideRestraint | None = None,
         retire_margin_m: float = RETIRE_MARGIN_M,
     ) -> None:
+        if not isinstance(getattr(bed, "params", None), SoilParams):
+            raise ValueError(f"bed={bed!r} must be a soil.Bed (from soil.build_bed)")
         p: SoilParams = bed.params
         if not (side is None or isinstance(side, SideRestraint)):
             raise ValueError(f"side={side!r} must be a soil.SideRestraint or None")
@@ -396,6 +398,10 @@ class SoilSim:
         if variation > 0.0:
             if rng is None:
                 raise ValueError("rng=None: a Generator or int seed is required when variation > 0")
+            if not (isinstance(rng, np.random.Generator) or (
+                    isinstance(rng, (int, np.integer)) and not isinstance(rng, bool)
+                    and rng >= 0)):
+                raise ValueError(f"rng={rng!r} must be a numpy Generator or an integer seed >= 0")
             gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
             pos = bed.positions_m
             xm = 0.5 * (pos[bed.bond_ij[:, 0], 0] + pos[bed.bond_ij[:, 1], 0])

@@ -9,6 +9,7 @@ import numpy as np
 
 from ._jit import njit_serial
 from .layout import NSF, NSI, S_AX, S_AY, S_BX, S_BY, S_HALF, S_PRED, S_TOOL
+from .params import is_real
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,7 +40,8 @@ class Tool:
             raise ValueError(f"width_m has shape {w.shape}, must be ({pts.shape[0] - 1},)")
         if not np.all(np.isfinite(w) & (w > 0)):
             raise ValueError(f"width_m={w.tolist()} must be finite and > 0")
-        if not (np.isfinite(self.thickness_m) and self.thickness_m >= 0):
+        if not (is_real(self.thickness_m) and math.isfinite(self.thickness_m)
+                and self.thickness_m >= 0):
             raise ValueError(f"thickness_m={self.thickness_m!r} must be >= 0")
         pts.setflags(write=False)
         w.setflags(write=False)

@@ -122,6 +122,12 @@ def test_bad_tool_and_bed_inputs(small_bed):
         soil.SoilSim(small_bed, variation=-0.1)
     with pytest.raises(ValueError, match="rng"):
         soil.SoilSim(small_bed, variation=0.2, rng=None)
+    with pytest.raises(ValueError, match="rng"):
+        soil.SoilSim(small_bed, variation=0.2, rng="x")
+    with pytest.raises(ValueError, match="bed"):
+        soil.SoilSim(None)
+    with pytest.raises(ValueError, match="thickness_m"):
+        soil.Tool(points_local_m=[[0, 0], [0, -0.05]], width_m=[0.1], thickness_m="x")
 
 
 def test_cache_hit_and_corrupted_template_rebuilt(tmp_path):
