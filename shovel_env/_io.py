@@ -140,26 +140,25 @@ def int_at_least(lo: int) -> Callable[[str], int]:
     return parse
 
 
-def positive_float(text: str) -> float:
-    """An argparse ``type``: a finite number > 0."""
+def _float_arg(text: str, positive: bool) -> float:
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text} must be a finite number > 0")
+    if not (math.isfinite(v) and (v > 0 or not positive)):
+        raise argparse.ArgumentTypeError(
+            f"{text} must be a finite number{' > 0' if positive else ''}")
     return v
+
+
+def positive_float(text: str) -> float:
+    """An argparse ``type``: a finite number > 0."""
+    return _float_arg(text, positive=True)
 
 
 def finite_float(text: str) -> float:
     """An argparse ``type``: a finite number."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"{text} must be a finite number")
-    return v
+    return _float_arg(text, positive=False)
 
 
 def constant_episode_parser(prog: str, description: str) -> argparse.ArgumentParser:
