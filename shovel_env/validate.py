@@ -1202,7 +1202,12 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             "reach breaks in tension at the bottom of the stroke, 61-73 mm below the tip, as "
             "the knife pushes the bitten block back and lifts it out with the soil under it "
             "(python -m shovel_env.deep_soil --breaks; docs/soil.md, \"Where the furrow's "
-            "excess forms\")."
+            "excess forms\"). What holds the soil under the tip is the side restraint (the "
+            "soil beside the knife's strip): ties 4 / 16 times as strong as the direct "
+            "shear's cohesion bring the furrow to 122 / 112 mm (three beds each, docs/soil.md "
+            "\"The side support sets the furrow\"), while soil mechanics gives the side faces "
+            "only 1.7-2.1 times that strength during a bite; the default keeps the direct "
+            "shear's, since choosing the factor by the furrow would fit field data."
         )
     out.append(
         "- Table 6 and the regressions: the paper's Eq. 13 / 14 give negative peak loads at "
