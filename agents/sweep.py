@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> None:
     kw["backend"] = args.backend
     grid = {}
     for flag, (lo, hi, n) in (("--forward", args.forward), ("--shaft", args.shaft)):
-        if not (n == int(n) and n >= 1):
+        if not (np.isfinite(n) and n == int(n) and n >= 1):
             ap.error(f"{flag} N = {n:g} must be a whole number of points >= 1")
         grid[flag] = np.linspace(lo, hi, int(n))
     fwd, sh = grid["--forward"], grid["--shaft"]

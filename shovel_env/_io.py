@@ -26,6 +26,7 @@ def is_real(value: Any) -> bool:
 
 
 def _umask() -> int:
+    # os.umask can only be read by setting it: not thread-safe, and our writers are not threaded
     mask = os.umask(0)
     os.umask(mask)
     return mask

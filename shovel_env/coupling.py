@@ -30,6 +30,7 @@ Two backends share the drive, the clock and the tillage bookkeeping:
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -325,11 +326,9 @@ def check_dem_options(
     if not ok:
         raise ValueError(
             f"dem_dt_s = {dem_dt_s!r} must be None, 'stable' or a time step in seconds > 0")
-    if soil_params == DEFAULT_SOIL_PARAMS and not isinstance(side_restraint, dict):
-        import sys
-
-        if "soil" not in sys.modules:  # keep the regression backend free of numba
-            return None
+    if (soil_params == DEFAULT_SOIL_PARAMS and not isinstance(side_restraint, dict)
+            and "soil" not in sys.modules):  # keep the regression backend free of numba
+        return None
     import soil
 
     if isinstance(side_restraint, dict):

@@ -71,6 +71,7 @@ def test_sweep_refuses_bad_grids_before_writing(tmp_path: Path, capsys) -> None:
     base = ["--backend", "regression", "--out", str(out), "--episodes", "1"]
     _usage_error(sweep.main, [*base, "--forward", "-1", "5", "2"], capsys, "forward_mps")
     _usage_error(sweep.main, [*base, "--forward", "0.1", "0.45", "1.7"], capsys, "--forward N")
+    _usage_error(sweep.main, [*base, "--shaft", "65", "140", "nan"], capsys, "--shaft N")
     _usage_error(sweep.main, [*base, "--episodes", "0"], capsys, "--episodes")
     assert not out.exists()
     out.write_text("a,b\n1,2\n")
