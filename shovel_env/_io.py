@@ -14,15 +14,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 
 def is_real(value: Any) -> bool:
     """True for a real number: int, float or a numpy integer or floating scalar; False
     for bool (``True`` is not a length), strings and anything else."""
     if type(value) is float or type(value) is int:  # the common case, fast
         return True
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)  # np.bool_ isn't Real
 
 
 def _umask() -> int:

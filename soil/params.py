@@ -50,7 +50,7 @@ RADIUS_CLIP_SIGMAS = 2.0
 def is_real(value: object) -> bool:
     """True for a real number (int, float, numpy integer or floating scalar), False for
     bool, strings and anything else."""
-    return isinstance(value, numbers.Real) and type(value).__name__ not in ("bool", "bool_")
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)  # np.bool_ isn't Real
 
 
 @dataclasses.dataclass(frozen=True)
