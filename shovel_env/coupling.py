@@ -344,6 +344,22 @@ def check_dem_options(
                      f"({', '.join(soil.param_set_names())}) or a soil.SoilParams")
 
 
+def soil_tool(link: Linkage):
+    """The soil's tool for a linkage: one contiguous polyline fixed in the rod frame (origin
+    B, x along B->C), C -> gauge -> E -> knife -> tip, with a vertex at the strain gauge so
+    that every segment lies wholly above or below it, and each segment's real width (the
+    bar's 40 mm, then the knife's), as a :class:`soil.Tool`."""
+    import soil
+
+    polys = link.tool_polylines_local()
+    bar, bar_w = polys["bar"]
+    knife, knife_w = polys["knife"]
+    xg = link._gauge_x_local
+    pts = np.vstack([[bar[0], [xg, 0.0], bar[-1]], knife[1:]])
+    widths = np.concatenate([[bar_w[0], bar_w[0]], knife_w])
+    return soil.Tool(points_local_m=pts, width_m=widths, thickness_m=link.knife.thickness_m)
+
+
 class DemBackend(_Backend):
     """The pymunk linkage coupled both ways to the bonded-particle soil."""
 
@@ -378,19 +394,11 @@ class DemBackend(_Backend):
         self.bed = soil.build_bed(
             self.params, length_m=bin_length_m, depth_m=bin_depth_m, seed=self.bed_seed
         )
-        polys = self.link.tool_polylines_local()
-        bar, bar_w = polys["bar"]
-        knife, knife_w = polys["knife"]
-        # One contiguous polyline fixed in the rod frame: C -> gauge -> E -> knife -> tip,
-        # with a vertex at the gauge so every segment is wholly above or below it.
-        xg = self.link._gauge_x_local
-        pts = np.vstack([[bar[0], [xg, 0.0], bar[-1]], knife[1:]])
-        widths = np.concatenate([[bar_w[0], bar_w[0]], knife_w])
+        self.tool = soil_tool(self.link)
+        pts = self.tool.points_local_m
+        knife_w = self.link.tool_polylines_local()["knife"][1]
         self.tool_points_local = pts
         self.tool_mid_local = 0.5 * (pts[1:] + pts[:-1])
-        self.tool = soil.Tool(
-            points_local_m=pts, width_m=widths, thickness_m=self.link.knife.thickness_m
-        )
         #: Soil retired beyond this distance past either end of the bin (m): the default,
         #: or the tool's own reach there plus RETIRE_CLEARANCE_M where that is farther.
         self.retire_margin_m = max(soil.sim.RETIRE_MARGIN_M,

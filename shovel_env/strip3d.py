@@ -1,0 +1,304 @@
+"""The three-dimensional check of the plane model's side support.
+
+``python -m shovel_env.strip3d --json`` drives the knife along the same prescribed path
+(the pymunk linkage at constant set-points through the drive's lags, with no soil load:
+the env's own motion, less the speed dips the soil causes) through
+
+* ``3d``: a bin of :mod:`soil.dem3d` spheres ``--width-mm`` wide, the soil beside the
+  knife simulated particle by particle (floor and side walls, the bottom layer tied to
+  the floor);
+* ``plane``: the env's plane bed with the side restraint (:class:`soil.SideRestraint`,
+  its defaults or ``--side-cohesion-factor`` times its cohesion);
+* ``plane_bare``: the plane bed with no side restraint (floor ties only),
+
+all three of the same soil (``paper_table3``, the env's) and bin length, and reports for
+each the furrow depth over the measured columns (the env's measure: the deepest particle
+that moved one radius or lost half its bonds, per 10 mm column; in 3-D only particles
+within the knife's half-width of its centre plane count), its profile across the bin
+(3-D), the soil's share of the shaft torque (by virtual power, from the soil's force and
+moment on the tool) and the bonds broken. The ``3d`` run takes minutes (about 15 000
+spheres at a 97 us step); ``--quick`` runs a short, narrow bin for the tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+from . import coupling
+from ._io import atomic_write, check_output_path, finite_float, int_at_least, positive_float
+from .linkage import Linkage
+
+#: The env's soil (the plane model's default set).
+SOIL = "paper_table3"
+#: Columns closer than this to either end of the bin are left out of the furrow (m).
+END_MARGIN_M = 0.3
+#: How often the tilled depth is updated (s): the env's control step.
+TILLAGE_EVERY_S = 0.1
+
+
+def trajectory(forward_mps: float, shaft_rpm: float, bin_length_m: float,
+               measure_to_m: float, linkage_kwargs: dict | None = None,
+               dt_s: float = 1e-3) -> dict:
+    """The knife's motion of a constant-set-point episode with no soil load, per ``dt_s``:
+    from the env's start (at rest, the knife's foremost reach 50 mm before the bin) until
+    every column before ``measure_to_m`` is finished (the knife's rearmost reach past it).
+
+    Returns ``poses`` (n, 3: x, y, theta of the rod body origin B), ``velocities`` (n, 3),
+    ``forward_mps`` (n,), ``omega_crank_rad_s`` (n,), ``x_shaft_m`` (n,), ``tool`` (the
+    :class:`soil.Tool` of :func:`coupling.soil_tool`) and ``rear_reach_m``."""
+    kw = dict(linkage_kwargs or {})
+    back = coupling._Backend(kw, coupling.TimeSteps(), bin_length_m, coupling.DriveResponse())
+    link = Linkage(**kw, x0_m=back.x_start_m)
+    drive = coupling.DriveResponse()
+    rear = -back.tip_reach_m[0]
+    poses, vels, fwd, om, xs = [], [], [], [], []
+    while True:
+        v, rpm = drive.advance(dt_s, forward_mps, shaft_rpm)
+        link.set_speeds(v, rpm)
+        pose, vel = link.rod_body_frame()
+        poses.append(pose)
+        vels.append(vel)
+        fwd.append(v)
+        om.append(rpm * 2 * math.pi / 60.0)
+        xs.append(link.x_m)
+        link.step(dt_s)
+        if link.x_m - rear > measure_to_m:
+            break
+    return {"poses": np.array(poses), "velocities": np.array(vels),
+            "forward_mps": np.array(fwd), "omega_crank_rad_s": np.array(om),
+            "x_shaft_m": np.array(xs), "tool": coupling.soil_tool(link), "rear_reach_m": rear,
+            "dt_s": dt_s}
+
+
+def soil_shaft_torque_Nm(force_N: np.ndarray, moment_Nm: np.ndarray, traj: dict) -> np.ndarray:
+    """The soil's share of the shaft torque (N m, positive resisting the crank): the power
+    the soil's force ``force_N`` (n, 2) and moment ``moment_Nm`` (n,) about B take from the
+    tool moving relative to the carriage, over the crank speed (virtual power)."""
+    vel = traj["velocities"]
+    rel_vx = vel[:, 0] - traj["forward_mps"]
+    power = force_N[:, 0] * rel_vx + force_N[:, 1] * vel[:, 1] + moment_Nm * vel[:, 2]
+    return -power / np.maximum(traj["omega_crank_rad_s"], 1e-9)
+
+
+def _turn_peaks(torque: np.ndarray, traj: dict, lo_m: float, hi_m: float) -> list[float]:
+    """Per crank turn, the peak soil torque, over the turns whose shaft position lies in the
+    measured stretch."""
+    theta = np.cumsum(traj["omega_crank_rad_s"]) * traj["dt_s"]
+    turn = np.floor(theta / (2 * math.pi)).astype(int)
+    x = traj["x_shaft_m"]
+    peaks = []
+    for k in np.unique(turn):
+        sel = turn == k
+        if x[sel].min() >= lo_m and x[sel].max() <= hi_m + 0.2:
+            peaks.append(float(np.abs(torque[sel]).max()))
+    return peaks
+
+
+def _furrow(depth_m: np.ndarray, lo_m: float, hi_m: float) -> dict:
+    c = coupling.COLUMN_WIDTH_M
+    i0, i1 = int(math.ceil(lo_m / c)), int(math.floor(hi_m / c))
+    d = depth_m[i0:i1] * 1e3
+    return {"furrow_depth_mm": float(d.mean()), "furrow_depth_sd_mm": float(d.std()),
+            "n_columns": int(d.size)}
+
+
+def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed: int,
+           lo_m: float, hi_m: float, verbose: bool = False) -> dict:
+    """The 3-D run (module doc); returns its report."""
+    import soil
+    from soil.dem3d import Sim3D, deposit3d
+
+    p = soil.get_params(SOIL)
+    t0 = time.perf_counter()
+    bed = deposit3d(p, bin_length_m, width_m, depth_m, seed, verbose=verbose)
+    t_bed = time.perf_counter() - t0
+    sim = Sim3D(p, bed.positions_m, bed.radii_m, bin_length_m, width_m, depth_m,
+                bond_ij=bed.bond_ij, tools=[traj["tool"]], floor_bond=True)
+    half = 0.5 * float(np.max(traj["tool"].width_m))
+    x0, r = bed.positions_m, bed.radii_m
+    ncol = int(math.ceil(bin_length_m / coupling.COLUMN_WIDTH_M))
+    zbin = 0.02
+    nz = int(math.ceil(width_m / zbin))
+    cell = np.zeros((ncol, nz))
+    col = np.clip((x0[:, 0] / coupling.COLUMN_WIDTH_M).astype(int), 0, ncol - 1)
+    zc = np.clip(((x0[:, 2] + 0.5 * width_m) / zbin).astype(int), 0, nz - 1)
+    inx = (x0[:, 0] >= 0) & (x0[:, 0] < bin_length_m)
+    dep = np.clip(-(x0[:, 1] - r), 0.0, None)
+    n = len(traj["poses"])
+    every = max(1, int(round(TILLAGE_EVERY_S / traj["dt_s"])))
+    loads = np.zeros((n, 4))
+    t1 = time.perf_counter()
+
+    def till() -> None:
+        moved = np.linalg.norm(sim.X - x0, axis=1) > coupling.LOOSE_DISPLACEMENT_RADII * r
+        loose = (moved | (sim.bond_damage() >= coupling.LOOSE_BOND_DAMAGE)) & inx
+        np.maximum.at(cell, (col[loose], zc[loose]), dep[loose])
+
+    for k in range(n):
+        loads[k] = sim.advance(traj["dt_s"], traj["poses"][k][None], traj["velocities"][k][None])[0]
+        if (k + 1) % every == 0 or k == n - 1:
+            till()
+        if verbose and (k + 1) % 200 == 0:
+            print(f"[strip3d] 3d {k + 1}/{n} ms, {time.perf_counter() - t1:.0f} s",
+                  file=sys.stderr, flush=True)
+    wall = time.perf_counter() - t1
+    zmid = (np.arange(nz) + 0.5) * zbin - 0.5 * width_m
+    in_strip = np.abs(zmid) < half
+    # the strip's per-column depth: the deepest loosened particle whose centre lay within
+    # the knife's half-width of its centre plane
+    sel = inx & (np.abs(x0[:, 2]) < half)
+    strip_cols = cell[:, in_strip].max(axis=1)
+    c = coupling.COLUMN_WIDTH_M
+    i0, i1 = int(math.ceil(lo_m / c)), int(math.floor(hi_m / c))
+    profile = cell[i0:i1].mean(axis=0) * 1e3
+    torque = soil_shaft_torque_Nm(loads[:, :2], loads[:, 3], traj)
+    peaks = _turn_peaks(torque, traj, lo_m, hi_m)
+    out = {"model": "3d", "n_particles": bed.n_particles, "n_bonds": bed.n_bonds,
+           "width_mm": width_m * 1e3, "dt_s": sim.dt_s, "bed_s": t_bed, "wall_s": wall,
+           **_furrow(strip_cols, lo_m, hi_m),
+           "profile_z_mm": [round(float(z) * 1e3, 1) for z in zmid],
+           "profile_depth_mm": [round(float(d), 1) for d in profile],
+           "soil_torque_turn_peaks_Nm": peaks,
+           "soil_torque_peak_median_Nm": float(np.median(peaks)) if peaks else float("nan"),
+           "tool_force_peak_N": float(np.abs(loads[:, :2]).max()),
+           "tool_side_force_peak_N": float(np.abs(loads[:, 2]).max()),
+           "bonds_broken_tension": sim.bonds_broken_tension,
+           "bonds_broken_shear": sim.bonds_broken_shear, "n_retired": sim.n_retired,
+           "particles_in_strip_counted": int(sel.sum())}
+    return out
+
+
+def run_plane(traj: dict, bin_length_m: float, depth_m: float, seed: int, lo_m: float,
+              hi_m: float, side: bool, cohesion_factor: float = 1.0) -> dict:
+    """The plane run (module doc), with or without the side restraint; returns its report."""
+    import soil
+
+    p = soil.get_params(SOIL)
+    bed = soil.build_bed(p, length_m=bin_length_m, depth_m=depth_m, seed=seed)
+    half = 0.5 * float(np.max(traj["tool"].width_m))
+    if side:
+        sr = soil.SideRestraint(strip_width_m=2 * half,
+                                cohesion_Pa=cohesion_factor * soil.SideRestraint(1.0).cohesion_Pa)
+        walls = coupling.SOIL_WALLS
+    else:
+        # no ties beside the strip, the floor ties kept (as in the 3-D bin)
+        sr = soil.SideRestraint(strip_width_m=2 * half, cohesion_Pa=0.0, friction_angle_deg=0.0)
+        walls = coupling.SOIL_WALLS
+    sim = soil.SoilSim(bed, tools=[traj["tool"]], dt_s="stable", threads=1, walls=walls,
+                       side=sr)
+    x0, r = bed.positions_m.copy(), bed.radii_m.copy()
+    ncol = int(math.ceil(bin_length_m / coupling.COLUMN_WIDTH_M))
+    depth = np.zeros(ncol)
+    col = np.clip((x0[:, 0] / coupling.COLUMN_WIDTH_M).astype(int), 0, ncol - 1)
+    inx = (x0[:, 0] >= 0) & (x0[:, 0] < bin_length_m)
+    dep = np.clip(-(x0[:, 1] - r), 0.0, None)
+    n = len(traj["poses"])
+    every = max(1, int(round(TILLAGE_EVERY_S / traj["dt_s"])))
+    force = np.zeros((n, 2))
+    moment = np.zeros(n)
+    t1 = time.perf_counter()
+    for k in range(n):
+        ld = sim.advance(traj["dt_s"], poses=traj["poses"][k][None],
+                         velocities=traj["velocities"][k][None])
+        force[k] = ld.total_force_N[0]
+        moment[k] = ld.total_moment_Nm[0]
+        if (k + 1) % every == 0 or k == n - 1:
+            moved = np.hypot(*(sim.positions_m - x0).T) > coupling.LOOSE_DISPLACEMENT_RADII * r
+            loose = (moved | (sim.bond_damage >= coupling.LOOSE_BOND_DAMAGE)) & inx
+            np.maximum.at(depth, col[loose], dep[loose])
+    wall = time.perf_counter() - t1
+    torque = soil_shaft_torque_Nm(force, moment, traj)
+    peaks = _turn_peaks(torque, traj, lo_m, hi_m)
+    return {"model": "plane" if side else "plane_bare", "n_particles": bed.n_particles,
+            "side_cohesion_factor": cohesion_factor if side else 0.0, "dt_s": sim.dt_s,
+            "wall_s": wall, **_furrow(depth, lo_m, hi_m),
+            "soil_torque_turn_peaks_Nm": peaks,
+            "soil_torque_peak_median_Nm": float(np.median(peaks)) if peaks else float("nan"),
+            "tool_force_peak_N": float(np.abs(force).max()),
+            "bonds_broken_tension": sim.bonds_broken_tension,
+            "bonds_broken_shear": sim.bonds_broken_shear}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (module doc)."""
+    ap = argparse.ArgumentParser(prog="python -m shovel_env.strip3d", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--forward", type=positive_float, default=0.45, help="m/s (0.45)")
+    ap.add_argument("--shaft", type=positive_float, default=140.0, help="r/min (140)")
+    ap.add_argument("--length-m", type=positive_float, default=1.0, help="bin length (1.0)")
+    ap.add_argument("--width-mm", type=positive_float, default=300.0,
+                    help="3-D bin width (300: 75 mm of soil beside each knife edge)")
+    ap.add_argument("--seed", type=int_at_least(0), default=0, help="bed seed (0)")
+    ap.add_argument("--models", nargs="+", default=["3d", "plane", "plane_bare"],
+                    choices=["3d", "plane", "plane_bare"])
+    ap.add_argument("--side-cohesion-factor", type=finite_float, default=1.0,
+                    help="the plane run's side-tie strength over the direct shear's (1)")
+    ap.add_argument("--quick", action="store_true",
+                    help="a 0.5 m long, 200 mm wide, 120 mm deep bin (the tests)")
+    ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    ap.add_argument("--out", help="also write the JSON report to this file")
+    ap.add_argument("--verbose", action="store_true", help="progress on stderr")
+    a = ap.parse_args(argv)
+    if a.side_cohesion_factor < 0:
+        ap.error(f"--side-cohesion-factor {a.side_cohesion_factor} must be >= 0")
+    if a.out:
+        try:
+            check_output_path(a.out, "--out")
+        except ValueError as exc:
+            ap.error(str(exc))
+    length, width, depth = a.length_m, a.width_mm / 1e3, 0.2
+    margin = END_MARGIN_M
+    if a.quick:
+        length, width, depth, margin = 0.5, 0.2, 0.12, 0.15
+    if length < 2 * margin + 0.1:
+        ap.error(f"--length-m {length} must be at least {2 * margin + 0.1} m (two "
+                 f"{margin} m end margins and 0.1 m measured)")
+    if width < 0.16:
+        ap.error(f"--width-mm {a.width_mm} must be at least 160 (the 150 mm knife and a "
+                 f"particle's clearance)")
+    from .env import ShovelSoilEnv
+
+    env = ShovelSoilEnv(backend="regression")
+    try:
+        env.unwrapped.check_setpoints(a.forward, a.shaft)
+    except ValueError as exc:
+        ap.error(str(exc))
+    lo, hi = margin, length - margin
+    traj = trajectory(a.forward, a.shaft, length, hi,
+                      linkage_kwargs=env.unwrapped.sim.linkage_kwargs)
+    report = {"forward_mps": a.forward, "shaft_rpm": a.shaft, "bin_length_m": length,
+              "bin_depth_m": depth, "measured_from_m": lo, "measured_to_m": hi,
+              "seed": a.seed, "soil": SOIL, "sim_time_s": len(traj["poses"]) * traj["dt_s"],
+              "runs": []}
+    for m in a.models:
+        if m == "3d":
+            r = run_3d(traj, length, width, depth, a.seed, lo, hi, verbose=a.verbose)
+        else:
+            r = run_plane(traj, length, depth, a.seed, lo, hi, side=(m == "plane"),
+                          cohesion_factor=a.side_cohesion_factor)
+        report["runs"].append(r)
+        if a.verbose:
+            print(f"[strip3d] {m}: furrow {r['furrow_depth_mm']:.1f} mm, soil torque peak "
+                  f"{r['soil_torque_peak_median_Nm']:.1f} N m, {r['wall_s']:.0f} s",
+                  file=sys.stderr, flush=True)
+    text = json.dumps(report, indent=1)
+    if a.out:
+        atomic_write(a.out, text + "\n")
+    if a.json:
+        print(text)
+    else:
+        for r in report["runs"]:
+            print(f"{r['model']:>10}: furrow {r['furrow_depth_mm']:6.1f} +- "
+                  f"{r['furrow_depth_sd_mm']:4.1f} mm, soil torque peak (median per turn) "
+                  f"{r['soil_torque_peak_median_Nm']:6.1f} N m, wall {r['wall_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

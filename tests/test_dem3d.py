@@ -1,0 +1,294 @@
+"""The 3-D strip (soil.dem3d): analytic checks, and the plane kernel as its reference in the
+plane (every law written with vectors must reduce to the plane one, term by term)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import soil
+from soil import layout as L
+from soil.bed import Bed
+from soil.dem3d import Sim3D, candidate_pairs, deposit3d
+
+NO_G = dict(gravity_m_s2=0.0)
+
+
+def sim3(params, pos, rad, length=1.0, width=1.0, depth=0.5, **kw):
+    return Sim3D(params, pos, rad, length, width, depth, **kw)
+
+
+def plane(params, pos2, rad, vel2=None, bonds=None, tools=(), dt=None, length=1.0, depth=0.5):
+    bed = Bed.from_particles(params, pos2, rad, length, depth, velocities_m_s=vel2,
+                             bond_ij=bonds)
+    return soil.SoilSim(bed, tools=list(tools), walls=(), sleep=False, dt_s=dt, threads=1)
+
+
+def in_plane(xy):
+    xy = np.asarray(xy, float)
+    return np.column_stack([xy, np.zeros(len(xy))])
+
+
+def test_head_on_restitution_soil_and_steel():
+    p = soil.get_params("paper_table3", **NO_G)
+    r = p.radius_m
+    s = sim3(p, [[0.3, -0.2, 0.1], [0.3, -0.2, 0.1 + 2 * r + 1e-4]], [r, r], dt_s=1e-5)
+    s.V[0] = [0, 0, 1.0]
+    s.V[1] = [0, 0, -1.0]
+    for _ in range(300):
+        s.advance(1e-5)
+    # 2 % (the issue's bound); along z, a direction the plane model has not
+    assert (s.V[1, 2] - s.V[0, 2]) / 2.0 == pytest.approx(p.restitution_soil, rel=0.02)
+    f = sim3(p, [[0.3, -0.5 + r + 1e-4, 0.0]], [r], dt_s=1e-6)
+    f.V[0] = [0, -1.0, 0]
+    for _ in range(400):
+        f.advance(1e-5)
+    # a floor bounce resolved with a fine step: the set soil-steel restitution, 2 %
+    assert f.V[0, 1] == pytest.approx(p.restitution_steel, rel=0.02)
+
+
+def test_oblique_collision_equals_the_plane_kernel():
+    """Friction, sliding, rolling resistance and spin in the plane: the 3-D laws must give
+    the plane kernel's trajectory (round-off only: 1e-9 relative)."""
+    p = soil.get_params("paper_table3", **NO_G)
+    rad = np.array([0.0081, 0.0074])
+    xy = np.array([[0.30, 0.20], [0.3165, 0.2061]])
+    v = np.array([[1.0, 0.3], [-0.5, 0.0]])
+    w = np.array([40.0, -25.0])
+    dt = 2e-6
+    a = plane(p, xy, rad, v, dt=dt)
+    a.P[:, L.W] = w
+    b = sim3(p, in_plane(xy), rad, dt_s=dt)
+    b.V[:, :2] = v
+    b.W[:, 2] = w
+    for _ in range(1500):
+        a.advance(dt)
+        b.advance(dt)
+    assert np.abs(a.velocities_m_s - b.V[:, :2]).max() < 1e-9 * np.abs(v).max() + 1e-12
+    assert np.abs(a.omega_rad_s - b.W[:, 2]).max() < 1e-9 * np.abs(w).max() + 1e-12
+    assert np.abs(a.positions_m - b.X[:, :2]).max() < 1e-12
+    # the collision happened and changed the spins (a test that cannot pass vacuously)
+    assert np.abs(b.W[:, 2] - w).min() > 1.0
+    assert np.all(b.V[:, 2] == 0) and np.all(b.W[:, :2] == 0)
+
+
+def test_bonded_pair_equals_the_plane_kernel():
+    """Normal, shear and bending of a parallel bond in the plane: the same forces and motion
+    as the plane kernel (the 3-D shear force and bending moment are incremental vectors
+    turned with the bond; the plane bending is exact from the angles)."""
+    p = soil.get_params("paper_table3", **NO_G)
+    r = p.radius_m
+    d0 = 2 * r * 1.03
+    ang = math.radians(30)
+    xy = np.array([[0.3, 0.2], [0.3 + d0 * math.cos(ang), 0.2 + d0 * math.sin(ang)]])
+    v = np.array([[0.01, -0.02], [-0.015, 0.01]])
+    w = np.array([3.0, -2.0])
+    a = plane(p, xy, [r, r], v, bonds=np.array([[0, 1]]))
+    dt = a.dt_s
+    a.P[:, L.W] = w
+    b = sim3(p, in_plane(xy), [r, r], bond_ij=np.array([[0, 1]]), dt_s=dt)
+    b.V[:, :2] = v
+    b.W[:, 2] = w
+    for _ in range(3000):
+        a.advance(dt)
+        b.advance(dt)
+    assert a.bond_status[0] == 0 and b.bst[0] == 0
+    assert np.abs(a.positions_m - b.X[:, :2]).max() < 1e-12
+    assert np.abs(a.velocities_m_s - b.V[:, :2]).max() < 1e-9
+    assert np.abs(a.omega_rad_s - b.W[:, 2]).max() < 1e-7
+    fn, fs, mb = a.bond_forces[0]
+    n = (b.X[1] - b.X[0]) / np.linalg.norm(b.X[1] - b.X[0])
+    t = np.array([-n[1], n[0], 0.0])
+    assert b.bf[0, 7] == pytest.approx(fn, rel=1e-7, abs=1e-9)
+    assert float(b.bf[0, :3] @ t) == pytest.approx(fs, rel=1e-7, abs=1e-9)
+    assert b.bf[0, 5] == pytest.approx(mb, rel=1e-7, abs=1e-12)
+    assert abs(fn) > 1e-3 and abs(fs) > 1e-3 and abs(mb) > 1e-6  # all three loaded
+
+
+def test_tool_contact_equals_the_plane_kernel():
+    """A particle struck by a moving plate segment: the plane kernel's motion, and the
+    plate's load equals the plane load less its width/slab scaling."""
+    p = soil.get_params("paper_table3", **NO_G)
+    r = 0.008
+    tool = soil.Tool(points_local_m=[[0.0, 0.0], [0.0, -0.1]], width_m=[0.15])
+    pose = np.array([[0.28, 0.25, 0.2]])
+    vel = np.array([[1.5, -0.3, 2.0]])
+    xy = np.array([[0.30, 0.20]])
+    dt = 2e-6
+    a = plane(p, xy, [r], tools=[tool], dt=dt)
+    b = sim3(p, in_plane(xy), [r], tools=[tool], dt_s=dt)
+    fa, fb = [], []
+    for k in range(2000):
+        q = pose + vel * (k * dt)
+        la = a.advance(dt, poses=q, velocities=vel)
+        lb = b.advance(dt, poses=q, velocities=vel)
+        fa.append(la.total_force_N[0])
+        fb.append(lb[0, :2])
+    fa, fb = np.array(fa), np.array(fb)
+    assert np.abs(fa).max() > 1.0  # the plate hit the particle
+    assert np.abs(a.velocities_m_s - b.V[:, :2]).max() < 1e-9
+    scale = tool.width_m[0] / p.slab_thickness_m
+    assert np.abs(fa / scale - fb).max() < 1e-9 * np.abs(fb).max()
+
+
+def test_plate_edge_is_a_plate_edge():
+    """Beyond the plate's half-width a particle is missed; at its edge it is pushed
+    sideways as well (the closest point is on the edge), which the plane model cannot."""
+    p = soil.get_params("paper_table3", **NO_G)
+    r = 0.008
+    tool = soil.Tool(points_local_m=[[0.0, 0.0], [0.0, -0.1]], width_m=[0.15])
+    for z, hit in ((0.075 + r + 0.002, False), (0.075 + 0.5 * r, True)):
+        b = sim3(p, [[0.30, 0.20, z]], [r], tools=[tool], dt_s=1e-5)
+        pose = np.array([[0.28, 0.25, 0.0]])
+        vel = np.array([[1.0, 0.0, 0.0]])
+        for k in range(3000):  # the plate's face reaches the particle's centre at 28 ms
+            b.advance(1e-5, poses=pose + vel * (k * 1e-5), velocities=vel)
+        assert (np.abs(b.V[0]).max() > 0.1) == hit
+        if hit:
+            assert b.V[0, 2] > 0.01  # pushed outwards, off the edge
+
+
+def test_bonded_pair_axial_period_along_z():
+    p = soil.get_params("paper_table3", **NO_G)
+    r = p.radius_m
+    d0 = 2 * r * 1.03
+    b = sim3(p, [[0.3, -0.2, 0.0], [0.3, -0.2, d0]], [r, r], bond_ij=np.array([[0, 1]]))
+    b.V[0, 2], b.V[1, 2] = -0.005, 0.005
+    m = 4 / 3 * math.pi * r**3 * p.density_kg_m3
+    k = p.bond_kn_Pa_m * math.pi * (p.bonding_ratio * r) ** 2
+    period = 2 * math.pi * math.sqrt((m / 2) / k)
+    t, s = [], []
+    for _ in range(int(12 * period / b.dt_s)):
+        b.advance(b.dt_s)
+        t.append(b.time_s)
+        s.append(b.X[1, 2] - b.X[0, 2] - d0)
+    t, s = np.array(t), np.array(s)
+    up = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
+    tc = t[up] - s[up] * (t[up + 1] - t[up]) / (s[up + 1] - s[up])
+    assert len(tc) >= 8
+    # 1 %: velocity Verlet lengthens the period by ~(omega dt)^2/24, 0.3 % here
+    assert np.diff(tc).mean() == pytest.approx(period, rel=0.01)
+
+
+def _held_pair(p, axis):
+    r = p.radius_m
+    d0 = 2 * r * 1.02
+    b = sim3(p, [[0.3, -0.2, 0.0], [0.3, -0.2, 0.0] + d0 * np.asarray(axis)], [r, r],
+             bond_ij=np.array([[0, 1]]), dt_s=1e-6)
+    b.M[:] = 1e12  # prescribed motion: particles too heavy to be moved by the bond
+    return b, d0
+
+
+def test_bond_breaks_in_tension_at_critical_stress():
+    p = soil.get_params("paper_table3", **NO_G)
+    axis = np.array([0.0, 0.6, 0.8])
+    b, d0 = _held_pair(p, axis)
+    b.V[1] = 0.5 * axis
+    ext = []
+    while b.bst[0] == 0 and len(ext) < 20000:
+        b.advance(1e-6)
+        ext.append(np.linalg.norm(b.X[1] - b.X[0]) - d0)
+    assert b.bst[0] == 1 and b.bonds_broken_tension == 1
+    # sigma = k_n (d - d0) = sigma_c: 1 % (one 0.5 um step of the 3 mm is 0.02 %)
+    assert ext[-1] == pytest.approx(p.bond_sigma_Pa / p.bond_kn_Pa_m, rel=0.01)
+
+
+def test_bond_breaks_in_twist_at_critical_stress():
+    """Twisting exists only in 3-D: tau = |M_t| R_B / J = k_s R_B theta reaches tau_c."""
+    p = soil.get_params("paper_table3", **NO_G)
+    axis = np.array([1.0, 0.0, 0.0])
+    b, _ = _held_pair(p, axis)
+    b.W[1] = 200.0 * axis  # spin about the bond's own axis only
+    b.M[:] = 1e30  # and no inertia to spin with: I = 0.4 m r^2 huge
+    theta = []
+    while b.bst[0] == 0 and len(theta) < 20000:
+        b.advance(1e-6)
+        theta.append(b.time_s * 200.0)
+    rb = p.bonding_ratio * p.radius_m
+    assert b.bst[0] == 2 and b.bonds_broken_shear == 1
+    # 1 %: the angle advances 2e-4 rad per step against 0.59 rad at the break
+    assert theta[-1] == pytest.approx(p.bond_tau_Pa / (p.bond_ks_Pa_m * rb), rel=0.01)
+
+
+def test_energy_conserved_undamped_frictionless():
+    p = soil.get_params("paper_table3", restitution_soil=1.0, restitution_steel=1.0,
+                        friction_soil=0.0, friction_steel=0.0, rolling_soil=0.0,
+                        rolling_steel=0.0, **NO_G)
+    rng = np.random.default_rng(5)
+    g = np.stack(np.meshgrid(np.linspace(0.03, 0.17, 5), np.linspace(-0.17, -0.03, 5),
+                             np.linspace(-0.07, 0.07, 5), indexing="ij"), -1).reshape(-1, 3)
+    pos = g + rng.uniform(-2e-3, 2e-3, g.shape)
+    rad = rng.uniform(0.0072, 0.0088, len(g))
+    b = sim3(p, pos, rad, length=0.2, width=0.2, depth=0.2, end_walls=True)
+    b.V[:] = rng.normal(0, 0.5, b.V.shape)
+    mod = p.moduli()
+
+    def energy():
+        e = b.kinetic_energy_J()
+        x = b.X
+        for i in range(len(rad)):
+            d = np.linalg.norm(x[i + 1:] - x[i], axis=1)
+            rs = rad[i] * rad[i + 1:] / (rad[i] + rad[i + 1:])
+            e += float(soil.laws.hertz_energy(rad[i] + rad[i + 1:] - d, mod["e_ss"], rs).sum())
+        for gap in (x[:, 1] + 0.2, x[:, 2] + 0.1, 0.1 - x[:, 2], x[:, 0], 0.2 - x[:, 0]):
+            e += float(soil.laws.hertz_energy(rad - gap, mod["e_st"], rad).sum())
+        return e
+
+    e0 = energy()
+    drift = 0.0
+    for _ in range(40):
+        b.advance(0.01)
+        drift = max(drift, abs(energy() - e0) / e0)
+    assert b.n_rebuilds > 5
+    assert drift < 0.01  # < 1 %, the issue's bound for the plane model (symplectic)
+
+
+def test_candidate_pairs_equal_all_pairs():
+    p = soil.get_params("paper_table3")
+    rng = np.random.default_rng(2)
+    pos = rng.uniform([0, -0.2, -0.1], [0.3, 0.0, 0.1], (400, 3))
+    rad = rng.uniform(0.0072, 0.0088, 400)
+    b = sim3(p, pos, rad, length=0.3, width=0.2, depth=0.2)
+    got = candidate_pairs(pos, rad, 1.07, b.prm, b.cell_start, b.cell_list)
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2)
+    i, j = np.nonzero(np.triu(d < 1.07 * (rad[:, None] + rad[None]), 1))
+    assert len(got) > 50
+    assert sorted(map(tuple, got.tolist())) == sorted(zip(i.tolist(), j.tolist(), strict=True))
+    # the Verlet list holds every pair within r_i + r_j + skin, each once
+    skin = b.prm[14]
+    want = np.count_nonzero(np.triu(d < rad[:, None] + rad[None] + skin, 1))
+    assert int(b.ncnt.sum()) == want
+
+
+def test_deposit_is_deterministic_and_bonded():
+    p = soil.get_params("paper_table3")
+    a = deposit3d(p, 0.15, 0.1, 0.08, seed=3)
+    c = deposit3d(p, 0.15, 0.1, 0.08, seed=3)
+    assert np.array_equal(a.positions_m, c.positions_m)
+    assert np.array_equal(a.bond_ij, c.bond_ij)
+    assert a.n_bonds > a.n_particles  # a bonded packing (about 2.6 bonds per particle)
+    assert a.positions_m[:, 1].max() <= 0.4 * p.radius_m + 1e-12
+    assert a.positions_m[:, 1].min() >= -0.08
+
+
+def test_bad_input():
+    p = soil.get_params("paper_table3")
+    pos = [[0.1, -0.1, 0.0]]
+    with pytest.raises(ValueError, match="dt_s"):
+        sim3(p, pos, [0.008], dt_s=1.0)
+    with pytest.raises(ValueError, match="bond_damping"):
+        sim3(p.replace(bond_damping=0.1), pos, [0.008])
+    with pytest.raises(ValueError, match="width_m"):
+        sim3(p, pos, [0.008], width=0.01)
+    with pytest.raises(ValueError, match="radii_m"):
+        sim3(p, pos, [-0.008])
+    with pytest.raises(ValueError, match="positions_m"):
+        sim3(p, [[np.nan, 0, 0]], [0.008])
+    with pytest.raises(ValueError, match="seed"):
+        deposit3d(p, 0.15, 0.1, 0.08, seed=-1)
+    tool = soil.Tool(points_local_m=[[0.0, 0.0], [0.0, -0.1]], width_m=[0.15])
+    b = sim3(p, pos, [0.008], tools=[tool])
+    with pytest.raises(ValueError, match="poses"):
+        b.advance(1e-3, poses=[[np.nan, 0, 0]], velocities=[[0, 0, 0]])
