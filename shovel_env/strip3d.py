@@ -8,8 +8,8 @@ the env's own motion, less the speed dips the soil causes) through
   knife simulated particle by particle (floor and side walls, the bottom layer tied to
   the floor);
 * ``plane``: the env's plane bed with the side restraint (:class:`soil.SideRestraint`,
-  its defaults or ``--side-cohesion-factor`` times its cohesion);
-* ``plane_bare``: the plane bed with no side restraint (floor ties only),
+  its defaults or ``--support-factor``);
+* ``plane_bare``: the plane bed with side ties of no strength (floor ties only),
 
 all three of the same soil (``paper_table3``, the env's) and bin length, and reports for
 each the furrow depth over the measured columns (the env's measure: the deepest particle
@@ -27,6 +27,7 @@ import json
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -175,23 +176,17 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
 
 
 def run_plane(traj: dict, bin_length_m: float, depth_m: float, seed: int, lo_m: float,
-              hi_m: float, side: bool, cohesion_factor: float = 1.0) -> dict:
-    """The plane run (module doc), with or without the side restraint; returns its report."""
+              hi_m: float, support_factor: float) -> dict:
+    """The plane run (module doc) with the side restraint's ``support_factor`` (0: no
+    strength beside the strip, the floor ties kept, as in the 3-D bin); returns its report."""
     import soil
 
     p = soil.get_params(SOIL)
     bed = soil.build_bed(p, length_m=bin_length_m, depth_m=depth_m, seed=seed)
     half = 0.5 * float(np.max(traj["tool"].width_m))
-    if side:
-        sr = soil.SideRestraint(strip_width_m=2 * half,
-                                cohesion_Pa=cohesion_factor * soil.SideRestraint(1.0).cohesion_Pa)
-        walls = coupling.SOIL_WALLS
-    else:
-        # no ties beside the strip, the floor ties kept (as in the 3-D bin)
-        sr = soil.SideRestraint(strip_width_m=2 * half, cohesion_Pa=0.0, friction_angle_deg=0.0)
-        walls = coupling.SOIL_WALLS
-    sim = soil.SoilSim(bed, tools=[traj["tool"]], dt_s="stable", threads=1, walls=walls,
-                       side=sr)
+    sr = soil.SideRestraint(strip_width_m=2 * half, support_factor=support_factor)
+    sim = soil.SoilSim(bed, tools=[traj["tool"]], dt_s="stable", threads=1,
+                       walls=coupling.SOIL_WALLS, side=sr)
     x0, r = bed.positions_m.copy(), bed.radii_m.copy()
     ncol = int(math.ceil(bin_length_m / coupling.COLUMN_WIDTH_M))
     depth = np.zeros(ncol)
@@ -215,8 +210,8 @@ def run_plane(traj: dict, bin_length_m: float, depth_m: float, seed: int, lo_m: 
     wall = time.perf_counter() - t1
     torque = soil_shaft_torque_Nm(force, moment, traj)
     peaks = _turn_peaks(torque, traj, lo_m, hi_m)
-    return {"model": "plane" if side else "plane_bare", "n_particles": bed.n_particles,
-            "side_cohesion_factor": cohesion_factor if side else 0.0, "dt_s": sim.dt_s,
+    return {"model": "plane" if support_factor > 0 else "plane_bare",
+            "n_particles": bed.n_particles, "support_factor": support_factor, "dt_s": sim.dt_s,
             "wall_s": wall, **_furrow(depth, lo_m, hi_m),
             "soil_torque_turn_peaks_Nm": peaks,
             "soil_torque_peak_median_Nm": float(np.median(peaks)) if peaks else float("nan"),
@@ -237,16 +232,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int_at_least(0), default=0, help="bed seed (0)")
     ap.add_argument("--models", nargs="+", default=["3d", "plane", "plane_bare"],
                     choices=["3d", "plane", "plane_bare"])
-    ap.add_argument("--side-cohesion-factor", type=finite_float, default=1.0,
-                    help="the plane run's side-tie strength over the direct shear's (1)")
+    ap.add_argument("--support-factor", type=finite_float, default=None,
+                    help="the plane run's SideRestraint.support_factor (default: its "
+                         "default, soil.sim.SIDE_SUPPORT_FACTOR)")
     ap.add_argument("--quick", action="store_true",
                     help="a 0.5 m long, 200 mm wide, 120 mm deep bin (the tests)")
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     ap.add_argument("--out", help="also write the JSON report to this file")
     ap.add_argument("--verbose", action="store_true", help="progress on stderr")
     a = ap.parse_args(argv)
-    if a.side_cohesion_factor < 0:
-        ap.error(f"--side-cohesion-factor {a.side_cohesion_factor} must be >= 0")
+    import soil
+
+    if a.support_factor is None:
+        a.support_factor = soil.sim.SIDE_SUPPORT_FACTOR
+    if not 0 < a.support_factor <= 100:
+        ap.error(f"--support-factor {a.support_factor} must be in (0, 100]")
     if a.out:
         try:
             check_output_path(a.out, "--out")
@@ -280,8 +280,8 @@ def main(argv: list[str] | None = None) -> int:
         if m == "3d":
             r = run_3d(traj, length, width, depth, a.seed, lo, hi, verbose=a.verbose)
         else:
-            r = run_plane(traj, length, depth, a.seed, lo, hi, side=(m == "plane"),
-                          cohesion_factor=a.side_cohesion_factor)
+            r = run_plane(traj, length, depth, a.seed, lo, hi,
+                          a.support_factor if m == "plane" else 0.0)
         report["runs"].append(r)
         if a.verbose:
             print(f"[strip3d] {m}: furrow {r['furrow_depth_mm']:.1f} mm, soil torque peak "
@@ -289,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr, flush=True)
     text = json.dumps(report, indent=1)
     if a.out:
-        atomic_write(a.out, text + "\n")
+        atomic_write(a.out, lambda tmp: Path(tmp).write_text(text + "\n"))
     if a.json:
         print(text)
     else:

@@ -50,6 +50,14 @@ VARIATION_MODES = 32
 #: Side restraint: particles with centres within this many mean radii of the floor are
 #: bonded to it (SideRestraint.floor_bond).
 FLOOR_BOND_RADII = 2.5
+#: Side restraint: strength of the side faces during a bite over their at-rest direct-shear
+#: strength (SideRestraint.support_factor). Set so that the plane bed's furrow at the
+#: paper's optimum equals that of the 3-D strip of the same soil, whose side soil is
+#: simulated particle by particle (soil.dem3d; docs/soil.md, "The 3-D check of the side
+#: support"): the 3-D strip gives 123.0 +- 2.9 mm (4 beds), the plane bed 124.5 +- 8.2 mm
+#: at x3 (10 beds), against 151.0 +- 13.8 mm at x1, along the same knife path. A
+#: calibration against our own 3-D model, not against field data.
+SIDE_SUPPORT_FACTOR = 3.0
 
 
 def variation_field(x_m: np.ndarray, variation: float, rng: np.random.Generator) -> np.ndarray:
@@ -80,11 +88,16 @@ class SideRestraint:
     particle has moved ``failure_displacement_m``; the force at failure is the shear
     strength of the two side faces that the particle stands for:
 
-        F_fail,i = 2 tau(z_i) A_i slab / strip_width_m,
+        F_fail,i = 2 f tau(z_i) A_i slab / strip_width_m,
         tau(z) = cohesion_Pa + K0 rho_b g z tan(phi),  K0 = 1 - sin(phi) (Jaky),
 
     with ``A_i`` the particle's share of the bed's plane area (by r_i^2), ``rho_b`` the
-    slab's bulk density, z the depth below the surface; stiffness
+    slab's bulk density, z the depth below the surface, and ``f = support_factor`` the
+    side faces' strength during a bite over the at-rest tau(z): while the knife pushes, the
+    strip is near passive failure and the lateral stress on its side faces, with it their
+    shear strength, rises (a Rankine estimate: x1.7-2.1). The default, ``SIDE_SUPPORT_FACTOR``
+    = 3, is calibrated on the 3-D strip of :mod:`soil.dem3d` (docs/soil.md, "The 3-D check
+    of the side support"); 1 is the at-rest strength (the default before session 8); stiffness
     ``k_i = F_fail,i / failure_displacement_m``, dashpot ``2 damping_ratio sqrt(k_i m_i)``.
     The soil-variation field scales ``F_fail`` and ``k`` as it scales the bonds.
 
@@ -105,6 +118,7 @@ class SideRestraint:
             in the packing, the displacement at which the env also counts it as loosened.
         damping_ratio: dashpot as a fraction of critical, in [0, 1].
         floor_bond: bond the bottom layer to the floor (see above).
+        support_factor: ``f`` above, in [0, 100]; default ``SIDE_SUPPORT_FACTOR``.
     """
 
     strip_width_m: float
@@ -113,6 +127,7 @@ class SideRestraint:
     failure_displacement_m: float | None = None
     damping_ratio: float = 0.3
     floor_bond: bool = True
+    support_factor: float = SIDE_SUPPORT_FACTOR
 
     def __post_init__(self) -> None:
         checks = (
@@ -120,6 +135,7 @@ class SideRestraint:
             ("cohesion_Pa", self.cohesion_Pa, 0.0, math.inf, True),
             ("friction_angle_deg", self.friction_angle_deg, 0.0, 60.0, True),
             ("damping_ratio", self.damping_ratio, 0.0, 1.0, True),
+            ("support_factor", self.support_factor, 0.0, 100.0, True),
         )
         for name, v, lo, hi, lo_ok in checks:
             ok = is_real(v) and math.isfinite(v) and v <= hi
@@ -145,7 +161,7 @@ class SideRestraint:
         k0 = 1.0 - math.sin(phi)
         sig_v = bulk_density_kg_m3 * gravity_m_s2 * np.clip(depth_m, 0.0, None)
         tau = self.cohesion_Pa + k0 * sig_v * math.tan(phi)
-        return 2.0 * tau * area_m2 * slab_m / self.strip_width_m
+        return 2.0 * self.support_factor * tau * area_m2 * slab_m / self.strip_width_m
 
 
 class SoilSim:

@@ -24,9 +24,10 @@ def one_particle(side, vel=(0.0, 0.0), **kw):
 
 
 def tie_stiffness(p, side):
-    """k = F_fail / d_f with F_fail = 2 tau A slab / w; no gravity, so tau = c; one particle
+    """k = F_fail / d_f with F_fail = 2 f tau A slab / w; no gravity, so tau = c; one particle
     stands for the whole plane area of the bed."""
-    f_fail = 2.0 * side.cohesion_Pa * LENGTH_M * DEPTH_M * p.slab_thickness_m / side.strip_width_m
+    f_fail = (2.0 * side.support_factor * side.cohesion_Pa * LENGTH_M * DEPTH_M
+              * p.slab_thickness_m / side.strip_width_m)
     return f_fail / side.failure_displacement_m
 
 
@@ -91,12 +92,25 @@ def test_variation_scales_the_ties_like_the_bonds():
 
 
 def test_friction_term_grows_with_depth():
-    side = soil.SideRestraint(strip_width_m=0.1, cohesion_Pa=0.0, friction_angle_deg=30.0)
+    side = soil.SideRestraint(strip_width_m=0.1, cohesion_Pa=0.0, friction_angle_deg=30.0,
+                              support_factor=1.0)
     f = side.failure_force_N(np.array([0.0, 0.1, 0.2]), np.full(3, 1e-4), 0.016, 1000.0, 9.81)
     k0 = 1 - math.sin(math.radians(30))
     expect = 2 * k0 * 1000 * 9.81 * np.array([0, 0.1, 0.2]) * math.tan(math.radians(30)) \
         * 1e-4 * 0.016 / 0.1
     np.testing.assert_allclose(f, expect, rtol=1e-12)
+
+
+def test_support_factor_scales_the_failure_force():
+    """The default support factor (the 3-D strip's, soil.sim.SIDE_SUPPORT_FACTOR) multiplies
+    the whole at-rest strength; 0 leaves ties of no strength."""
+    args = (np.array([0.0, 0.1]), np.full(2, 1e-4), 0.016, 1000.0, 9.81)
+    one = soil.SideRestraint(strip_width_m=0.1, support_factor=1.0).failure_force_N(*args)
+    dflt = soil.SideRestraint(strip_width_m=0.1)
+    assert dflt.support_factor == soil.sim.SIDE_SUPPORT_FACTOR == 3.0
+    np.testing.assert_allclose(dflt.failure_force_N(*args), 3.0 * one, rtol=1e-12)
+    zero = soil.SideRestraint(strip_width_m=0.1, support_factor=0.0).failure_force_N(*args)
+    assert np.all(zero == 0.0) and np.all(one > 0)
 
 
 @pytest.mark.parametrize(
@@ -107,6 +121,10 @@ def test_friction_term_grows_with_depth():
         (dict(strip_width_m=0.1, friction_angle_deg=75.0), "friction_angle_deg"),
         (dict(strip_width_m=0.1, failure_displacement_m=float("nan")), "failure_displacement_m"),
         (dict(strip_width_m=0.1, damping_ratio=1.5), "damping_ratio"),
+        (dict(strip_width_m=0.1, support_factor=-1.0), "support_factor"),
+        (dict(strip_width_m=0.1, support_factor=float("nan")), "support_factor"),
+        (dict(strip_width_m=0.1, support_factor=1e3), "support_factor"),
+        (dict(strip_width_m=0.1, support_factor="3"), "support_factor"),
     ],
 )
 def test_bad_side_restraint_is_refused(kw, name):

@@ -1,0 +1,54 @@
+"""The 3-D check command (shovel_env.strip3d) on its small bin, and its pieces."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from shovel_env import strip3d
+
+
+def test_quick_report(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    strip3d.main(["--quick", "--json", "--out", str(out)])
+    rep = json.loads(capsys.readouterr().out)
+    assert json.loads(out.read_text()) == rep
+    assert [r["model"] for r in rep["runs"]] == ["3d", "plane", "plane_bare"]
+    for r in rep["runs"]:
+        # the quick bin is 120 mm deep: tilled deeper than half the 100 mm working depth,
+        # never below the floor plus a particle diameter
+        assert 50.0 < r["furrow_depth_mm"] <= 136.0
+        assert r["n_columns"] == 20  # 0.15-0.35 m of 10 mm columns
+        assert r["soil_torque_turn_peaks_Nm"] and all(
+            math.isfinite(t) and t > 0 for t in r["soil_torque_turn_peaks_Nm"])
+        assert r["bonds_broken_tension"] + r["bonds_broken_shear"] > 0
+    three = rep["runs"][0]
+    assert len(three["profile_z_mm"]) == len(three["profile_depth_mm"]) == 10  # 200 / 20 mm
+    # the knife's strip is dug deeper than the soil at the walls, 25 mm beside its edges
+    prof = np.array(three["profile_depth_mm"])
+    assert prof[4:6].mean() > prof[[0, -1]].mean()
+
+
+def test_soil_torque_by_virtual_power():
+    """A force against the tool's motion relative to the carriage resists the crank: the
+    torque is the power it takes over the crank speed."""
+    traj = {"velocities": np.array([[2.0, -1.0, 3.0]]), "forward_mps": np.array([0.5]),
+            "omega_crank_rad_s": np.array([10.0])}
+    f = np.array([[-100.0, 20.0]])
+    m = np.array([-4.0])
+    want = -((-100.0) * (2.0 - 0.5) + 20.0 * (-1.0) + (-4.0) * 3.0) / 10.0
+    assert strip3d.soil_shaft_torque_Nm(f, m, traj)[0] == pytest.approx(want, rel=1e-12)
+    assert want > 0
+
+
+@pytest.mark.parametrize("argv", [["--width-mm", "100"], ["--length-m", "0.5"],
+                                  ["--forward", "-1"], ["--shaft", "500"],
+                                  ["--support-factor", "-1"], ["--seed", "-1"]])
+def test_bad_flags(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        strip3d.main(argv)
+    assert e.value.code == 2
+    assert "error" in capsys.readouterr().err
