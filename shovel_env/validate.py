@@ -1204,7 +1204,7 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             "(python -m shovel_env.deep_soil --breaks; docs/soil.md, \"Where the furrow's "
             "excess forms\"). What holds the soil under the tip is the side restraint (the "
             "soil beside the knife's strip, docs/soil.md \"The side support sets the "
-            "furrow\"). Its strength is three times the direct shear's "
+            "furrow\"). Its strength is four times the direct shear's "
             "(SideRestraint.support_factor), the factor at which the plane furrow equals "
             "that of a 3-D strip of the same soil along the same knife path (123.0 +- 2.9 mm; "
             "python -m shovel_env.strip3d; docs/soil.md \"The 3-D check of the side "

@@ -54,10 +54,12 @@ FLOOR_BOND_RADII = 2.5
 #: strength (SideRestraint.support_factor). Set so that the plane bed's furrow at the
 #: paper's optimum equals that of the 3-D strip of the same soil, whose side soil is
 #: simulated particle by particle (soil.dem3d; docs/soil.md, "The 3-D check of the side
-#: support"): the 3-D strip gives 123.0 +- 2.9 mm (4 beds), the plane bed 124.5 +- 8.2 mm
-#: at x3 (10 beds), against 151.0 +- 13.8 mm at x1, along the same knife path. A
-#: calibration against our own 3-D model, not against field data.
-SIDE_SUPPORT_FACTOR = 3.0
+#: support"): along the same knife path the 3-D strip gives 123.0 +- 2.9 mm (4 beds); the
+#: plane bed 151.0 / 129.0 / 120.8 / 122.3 mm at x1 / x3 / x3.5 / x4 (10 beds each), and a
+#: straight line in ln(factor) through every plane run (x1-x8) meets 123.0 mm at x4.3
+#: (bootstrap 5-95 %: x3.6-5.0). A calibration against our own 3-D model, not against
+#: field data.
+SIDE_SUPPORT_FACTOR = 4.0
 
 
 def variation_field(x_m: np.ndarray, variation: float, rng: np.random.Generator) -> np.ndarray:
@@ -96,7 +98,7 @@ class SideRestraint:
     side faces' strength during a bite over the at-rest tau(z): while the knife pushes, the
     strip is near passive failure and the lateral stress on its side faces, with it their
     shear strength, rises (a Rankine estimate: x1.7-2.1). The default, ``SIDE_SUPPORT_FACTOR``
-    = 3, is calibrated on the 3-D strip of :mod:`soil.dem3d` (docs/soil.md, "The 3-D check
+    = 4, is calibrated on the 3-D strip of :mod:`soil.dem3d` (docs/soil.md, "The 3-D check
     of the side support"); 1 is the at-rest strength (the default before session 8); stiffness
     ``k_i = F_fail,i / failure_displacement_m``, dashpot ``2 damping_ratio sqrt(k_i m_i)``.
     The soil-variation field scales ``F_fail`` and ``k`` as it scales the bonds.

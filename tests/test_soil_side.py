@@ -55,8 +55,10 @@ def test_tie_oscillates_at_the_analytic_period():
 
 
 def test_tie_breaks_at_the_failure_displacement_and_releases_the_particle():
+    # the at-rest strength: the spring then takes a quarter of the particle's energy, so the
+    # one-step overshoot at the break stays well inside the 1 % below
     side = soil.SideRestraint(strip_width_m=0.15, damping_ratio=0.0,
-                              failure_displacement_m=1e-3)
+                              failure_displacement_m=1e-3, support_factor=1.0)
     v0 = 4.0
     p, sim = one_particle(side, vel=(0.0, v0))
     k = tie_stiffness(p, side)
@@ -107,8 +109,8 @@ def test_support_factor_scales_the_failure_force():
     args = (np.array([0.0, 0.1]), np.full(2, 1e-4), 0.016, 1000.0, 9.81)
     one = soil.SideRestraint(strip_width_m=0.1, support_factor=1.0).failure_force_N(*args)
     dflt = soil.SideRestraint(strip_width_m=0.1)
-    assert dflt.support_factor == soil.sim.SIDE_SUPPORT_FACTOR == 3.0
-    np.testing.assert_allclose(dflt.failure_force_N(*args), 3.0 * one, rtol=1e-12)
+    assert dflt.support_factor == soil.sim.SIDE_SUPPORT_FACTOR == 4.0
+    np.testing.assert_allclose(dflt.failure_force_N(*args), 4.0 * one, rtol=1e-12)
     zero = soil.SideRestraint(strip_width_m=0.1, support_factor=0.0).failure_force_N(*args)
     assert np.all(zero == 0.0) and np.all(one > 0)
 
