@@ -46,14 +46,19 @@ TILLAGE_EVERY_S = 0.1
 def trajectory(forward_mps: float, shaft_rpm: float, bin_length_m: float,
                measure_to_m: float, linkage_kwargs: dict | None = None,
                dt_s: float = 1e-3) -> dict:
-    """The knife's motion of a constant-set-point episode with no soil load, per ``dt_s``:
-    from the env's start (at rest, the knife's foremost reach 50 mm before the bin) until
+    """The knife's motion of a constant-set-point episode with no soil load, per ``dt_s``,
+    for the linkage of ``linkage_kwargs`` (None: the env's default design): from the env's
+    start (at rest, the knife's foremost reach 50 mm before the bin) until
     every column before ``measure_to_m`` is finished (the knife's rearmost reach past it).
 
     Returns ``poses`` (n, 3: x, y, theta of the rod body origin B), ``velocities`` (n, 3),
     ``forward_mps`` (n,), ``omega_crank_rad_s`` (n,), ``x_shaft_m`` (n,), ``tool`` (the
     :class:`soil.Tool` of :func:`coupling.soil_tool`) and ``rear_reach_m``."""
-    kw = dict(linkage_kwargs or {})
+    if linkage_kwargs is None:
+        from .env import ShovelSoilEnv
+
+        linkage_kwargs = ShovelSoilEnv(backend="regression").sim.linkage_kwargs
+    kw = dict(linkage_kwargs)
     back = coupling._Backend(kw, coupling.TimeSteps(), bin_length_m, coupling.DriveResponse())
     link = Linkage(**kw, x0_m=back.x_start_m)
     drive = coupling.DriveResponse()
@@ -229,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--length-m", type=positive_float, default=1.0, help="bin length (1.0)")
     ap.add_argument("--width-mm", type=positive_float, default=300.0,
                     help="3-D bin width (300: 75 mm of soil beside each knife edge)")
-    ap.add_argument("--seed", type=int_at_least(0), default=0, help="bed seed (0)")
+    ap.add_argument("--seed", type=int_at_least(0), nargs="+", default=[0],
+                    help="bed seed(s) (0); each model runs on each")
     ap.add_argument("--models", nargs="+", default=["3d", "plane", "plane_bare"],
                     choices=["3d", "plane", "plane_bare"])
     ap.add_argument("--support-factor", type=finite_float, default=None,
@@ -274,19 +280,29 @@ def main(argv: list[str] | None = None) -> int:
                       linkage_kwargs=env.unwrapped.sim.linkage_kwargs)
     report = {"forward_mps": a.forward, "shaft_rpm": a.shaft, "bin_length_m": length,
               "bin_depth_m": depth, "measured_from_m": lo, "measured_to_m": hi,
-              "seed": a.seed, "soil": SOIL, "sim_time_s": len(traj["poses"]) * traj["dt_s"],
-              "runs": []}
+              "seeds": a.seed, "soil": SOIL, "sim_time_s": len(traj["poses"]) * traj["dt_s"],
+              "runs": [], "summary": {}}
+    for seed in a.seed:
+        for m in a.models:
+            if m == "3d":
+                r = run_3d(traj, length, width, depth, seed, lo, hi, verbose=a.verbose)
+            else:
+                r = run_plane(traj, length, depth, seed, lo, hi,
+                              a.support_factor if m == "plane" else 0.0)
+            r["seed"] = seed
+            report["runs"].append(r)
+            if a.verbose:
+                print(f"[strip3d] seed {seed} {m}: furrow {r['furrow_depth_mm']:.1f} mm, soil "
+                      f"torque peak {r['soil_torque_peak_median_Nm']:.1f} N m, "
+                      f"{r['wall_s']:.0f} s", file=sys.stderr, flush=True)
     for m in a.models:
-        if m == "3d":
-            r = run_3d(traj, length, width, depth, a.seed, lo, hi, verbose=a.verbose)
-        else:
-            r = run_plane(traj, length, depth, a.seed, lo, hi,
-                          a.support_factor if m == "plane" else 0.0)
-        report["runs"].append(r)
-        if a.verbose:
-            print(f"[strip3d] {m}: furrow {r['furrow_depth_mm']:.1f} mm, soil torque peak "
-                  f"{r['soil_torque_peak_median_Nm']:.1f} N m, {r['wall_s']:.0f} s",
-                  file=sys.stderr, flush=True)
+        d = np.array([r["furrow_depth_mm"] for r in report["runs"] if r["model"] == m])
+        t = np.array([r["soil_torque_peak_median_Nm"] for r in report["runs"]
+                      if r["model"] == m])
+        report["summary"][m] = {
+            "furrow_depth_mean_mm": float(d.mean()),
+            "furrow_depth_sd_over_seeds_mm": float(d.std(ddof=1)) if d.size > 1 else 0.0,
+            "soil_torque_peak_median_over_seeds_Nm": float(np.median(t))}
     text = json.dumps(report, indent=1)
     if a.out:
         atomic_write(a.out, lambda tmp: Path(tmp).write_text(text + "\n"))
@@ -294,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         print(text)
     else:
         for r in report["runs"]:
-            print(f"{r['model']:>10}: furrow {r['furrow_depth_mm']:6.1f} +- "
+            print(f"seed {r['seed']} {r['model']:>10}: furrow {r['furrow_depth_mm']:6.1f} +- "
                   f"{r['furrow_depth_sd_mm']:4.1f} mm, soil torque peak (median per turn) "
                   f"{r['soil_torque_peak_median_Nm']:6.1f} N m, wall {r['wall_s']:.0f} s")
     return 0

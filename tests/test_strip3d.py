@@ -17,6 +17,8 @@ def test_quick_report(tmp_path, capsys):
     rep = json.loads(capsys.readouterr().out)
     assert json.loads(out.read_text()) == rep
     assert [r["model"] for r in rep["runs"]] == ["3d", "plane", "plane_bare"]
+    assert set(rep["summary"]) == {"3d", "plane", "plane_bare"}
+    assert rep["summary"]["plane"]["furrow_depth_mean_mm"] == rep["runs"][1]["furrow_depth_mm"]
     for r in rep["runs"]:
         # the quick bin is 120 mm deep: tilled deeper than half the 100 mm working depth,
         # never below the floor plus a particle diameter
@@ -30,6 +32,28 @@ def test_quick_report(tmp_path, capsys):
     # the knife's strip is dug deeper than the soil at the walls, 25 mm beside its edges
     prof = np.array(three["profile_depth_mm"])
     assert prof[4:6].mean() > prof[[0, -1]].mean()
+
+
+def test_plane_over_seeds(capsys):
+    strip3d.main(["--quick", "--json", "--models", "plane", "--seed", "0", "1",
+                  "--support-factor", "3"])
+    rep = json.loads(capsys.readouterr().out)
+    assert [(r["seed"], r["support_factor"]) for r in rep["runs"]] == [(0, 3.0), (1, 3.0)]
+    d = [r["furrow_depth_mm"] for r in rep["runs"]]
+    s = rep["summary"]["plane"]
+    assert s["furrow_depth_mean_mm"] == pytest.approx(np.mean(d), rel=1e-12)
+    assert s["furrow_depth_sd_over_seeds_mm"] == pytest.approx(np.std(d, ddof=1), rel=1e-12)
+
+
+def test_default_path_is_the_env_design():
+    """The path defaults to the env's own design (crank 155 mm, not the linkage's 115)."""
+    t = strip3d.trajectory(0.45, 140, 1.0, 0.35)
+    from shovel_env.env import ShovelSoilEnv
+
+    kw = ShovelSoilEnv(backend="regression").sim.linkage_kwargs
+    assert kw["crank_length_mm"] == 155.0
+    u = strip3d.trajectory(0.45, 140, 1.0, 0.35, linkage_kwargs=kw)
+    assert np.array_equal(t["poses"], u["poses"])
 
 
 def test_soil_torque_by_virtual_power():
