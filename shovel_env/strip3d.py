@@ -129,12 +129,17 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
     half = 0.5 * float(np.max(traj["tool"].width_m))
     x0, r = bed.positions_m, bed.radii_m
     ncol = int(math.ceil(bin_length_m / coupling.COLUMN_WIDTH_M))
+    # the cross-section: 20 mm z-bins centred on the knife's centre plane (z = 0)
     zbin = 0.02
-    nz = int(math.ceil(width_m / zbin))
+    nzh = int(math.ceil(0.5 * width_m / zbin - 0.5))
+    nz = 2 * nzh + 1
     cell = np.zeros((ncol, nz))
     col = np.clip((x0[:, 0] / coupling.COLUMN_WIDTH_M).astype(int), 0, ncol - 1)
-    zc = np.clip(((x0[:, 2] + 0.5 * width_m) / zbin).astype(int), 0, nz - 1)
+    zc = np.clip(np.rint(x0[:, 2] / zbin).astype(int) + nzh, 0, nz - 1)
     inx = (x0[:, 0] >= 0) & (x0[:, 0] < bin_length_m)
+    # the furrow: only the particles whose bed position lay within the knife's half-width
+    sel = inx & (np.abs(x0[:, 2]) < half)
+    strip_cols = np.zeros(ncol)
     dep = np.clip(-(x0[:, 1] - r), 0.0, None)
     n = len(traj["poses"])
     every = max(1, int(round(TILLAGE_EVERY_S / traj["dt_s"])))
@@ -145,6 +150,8 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
         moved = np.linalg.norm(sim.X - x0, axis=1) > coupling.LOOSE_DISPLACEMENT_RADII * r
         loose = (moved | (sim.bond_damage() >= coupling.LOOSE_BOND_DAMAGE)) & inx
         np.maximum.at(cell, (col[loose], zc[loose]), dep[loose])
+        ls = loose & sel
+        np.maximum.at(strip_cols, col[ls], dep[ls])
 
     for k in range(n):
         loads[k] = sim.advance(traj["dt_s"], traj["poses"][k][None], traj["velocities"][k][None])[0]
@@ -154,12 +161,7 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
             print(f"[strip3d] 3d {k + 1}/{n} ms, {time.perf_counter() - t1:.0f} s",
                   file=sys.stderr, flush=True)
     wall = time.perf_counter() - t1
-    zmid = (np.arange(nz) + 0.5) * zbin - 0.5 * width_m
-    in_strip = np.abs(zmid) < half
-    # the strip's per-column depth: the deepest loosened particle whose centre lay within
-    # the knife's half-width of its centre plane
-    sel = inx & (np.abs(x0[:, 2]) < half)
-    strip_cols = cell[:, in_strip].max(axis=1)
+    zmid = (np.arange(nz) - nzh) * zbin
     c = coupling.COLUMN_WIDTH_M
     i0, i1 = int(math.ceil(lo_m / c)), int(math.floor(hi_m / c))
     profile = cell[i0:i1].mean(axis=0) * 1e3

@@ -962,8 +962,9 @@ class Sim3D:
 
     def advance(self, duration_s: float, poses: np.ndarray | None = None,
                 velocities: np.ndarray | None = None) -> np.ndarray:
-        """Run ``round(duration_s / dt_s)`` substeps (at least one) with the tools moving
-        rigidly from ``poses`` (T, 3: x, y, theta) at ``velocities`` (T, 3: vx, vy, omega).
+        """Advance ``duration_s`` in the fewest equal substeps of at most ``dt_s``, with the
+        tools moving rigidly from ``poses`` (T, 3: x, y, theta) at ``velocities``
+        (T, 3: vx, vy, omega).
 
         Returns (T, 4): the mean force (x, y, z; N) and z-moment about each tool's origin
         (N m) of the particles on the tool over the interval. Raises RuntimeError if the
@@ -979,13 +980,18 @@ class Sim3D:
                                  f"finite")
             tq[:nt, :3] = q
             tq[:nt, 3:] = v
-        nsub = max(1, int(round(duration_s / self.dt_s)))
+        if not (is_real(duration_s) and math.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"duration_s={duration_s!r} must be a finite number > 0")
+        # as the plane model: the fewest substeps of at most dt_s that fill the interval
+        # exactly, so that the soil's clock keeps to the tools' path
+        nsub = max(1, math.ceil(duration_s / self.dt_s - 1e-9))
+        dt = duration_s / nsub
         load = np.zeros((max(nt, 1), 4))
         ok = substeps(self.X, self.V, self.W, self.F, self.T, self.XR, self.R, self.M,
                       self.alive, self.nbr, self.ncnt, self.hist, self.bij, self.bp, self.bf,
                       self.bst, self.wh, self.tie, self.seg, self.th, tq, load, self.prm,
-                      self.cell_start, self.cell_list, nsub, self.dt_s, self.cnt)
-        self.time_s += nsub * self.dt_s
+                      self.cell_start, self.cell_list, nsub, dt, self.cnt)
+        self.time_s += duration_s
         if not ok:
             what = ("a non-finite state (the step is too large)" if self.cnt[_C_NAN]
                     else f"more than {MAX_NEIGHBOURS} neighbours of one particle")

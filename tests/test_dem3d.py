@@ -119,18 +119,23 @@ def test_tool_contact_equals_the_plane_kernel():
     dt = 2e-6
     a = plane(p, xy, [r], tools=[tool], dt=dt)
     b = sim3(p, in_plane(xy), [r], tools=[tool], dt_s=dt)
-    fa, fb = [], []
+    fa, fb, ma, mb = [], [], [], []
     for k in range(2000):
         q = pose + vel * (k * dt)
         la = a.advance(dt, poses=q, velocities=vel)
         lb = b.advance(dt, poses=q, velocities=vel)
         fa.append(la.total_force_N[0])
         fb.append(lb[0, :2])
+        ma.append(la.total_moment_Nm[0])
+        mb.append(lb[0, 3])
     fa, fb = np.array(fa), np.array(fb)
+    ma, mb = np.array(ma), np.array(mb)
     assert np.abs(fa).max() > 1.0  # the plate hit the particle
     assert np.abs(a.velocities_m_s - b.V[:, :2]).max() < 1e-9
     scale = tool.width_m[0] / p.slab_thickness_m
     assert np.abs(fa / scale - fb).max() < 1e-9 * np.abs(fb).max()
+    # the moment about the tool origin, which the shaft torque by virtual power uses
+    assert np.abs(ma / scale - mb).max() < 1e-9 * np.abs(mb).max()
 
 
 def test_plate_edge_is_a_plate_edge():
@@ -139,15 +144,108 @@ def test_plate_edge_is_a_plate_edge():
     p = soil.get_params("paper_table3", **NO_G)
     r = 0.008
     tool = soil.Tool(points_local_m=[[0.0, 0.0], [0.0, -0.1]], width_m=[0.15])
-    for z, hit in ((0.075 + r + 0.002, False), (0.075 + 0.5 * r, True)):
+    half = 0.5 * tool.thickness_m
+    # just out of reach of the plate's rounded edge, and 1 mm into it
+    for z, hit in ((0.075 + r + half + 1e-3, False), (0.075 + r + 0.5 * half, True)):
         b = sim3(p, [[0.30, 0.20, z]], [r], tools=[tool], dt_s=1e-5)
         pose = np.array([[0.28, 0.25, 0.0]])
         vel = np.array([[1.0, 0.0, 0.0]])
         for k in range(3000):  # the plate's face reaches the particle's centre at 28 ms
             b.advance(1e-5, poses=pose + vel * (k * 1e-5), velocities=vel)
-        assert (np.abs(b.V[0]).max() > 0.1) == hit
+        assert (np.abs(b.V[0]).max() > 0.01) == hit
         if hit:
             assert b.V[0, 2] > 0.01  # pushed outwards, off the edge
+
+
+def test_wider_plate_after_a_vertex_pushes_beyond_the_narrow_one():
+    """At a vertex where the plate widens (the bar's 40 mm to the knife's 150 mm), a particle
+    beside the wide plate's top edge but beyond the narrow plate's half-width is pushed by the
+    wide plate (``prev_hw``); one within the narrow plate's half-width is pushed once, by the
+    narrow plate's face, exactly as by a single plate."""
+    p = soil.get_params("paper_table3", **NO_G)
+    r = 0.008
+    two = soil.Tool(points_local_m=[[0.0, 0.0], [0.0, -0.05], [0.0, -0.1]],
+                    width_m=[0.04, 0.15])
+    one = soil.Tool(points_local_m=[[0.0, 0.0], [0.0, -0.1]], width_m=[0.04])
+    pose = np.array([[0.3, 0.2, 0.0]])
+    still = np.zeros((1, 3))
+    dx = r + 0.002 - 1e-3  # 1 mm overlap with a face
+    loads = {}
+    for name, tool, z in (("beyond", two, 0.05), ("within", two, 0.01),
+                          ("single", one, 0.01)):
+        b = sim3(p, [[0.3 + dx, 0.2 - 0.048, z]], [r], tools=[tool], dt_s=1e-6)
+        loads[name] = b.advance(1e-6, poses=pose, velocities=still)[0]
+    # beyond: the wide plate's top edge, 2 mm below, at 9.2 mm < r + half = 10 mm
+    assert np.abs(loads["beyond"][:3]).max() > 0.0
+    # the same push (round-off only: the face point is found on a shorter segment)
+    np.testing.assert_allclose(loads["within"], loads["single"], rtol=1e-12, atol=1e-12)
+    assert loads["single"][0] < 0  # the face pushed the particle to +x
+
+
+def _rot(v):
+    """The rotation by 90 deg about x: (x, y, z) -> (x, -z, y), rows of vectors."""
+    v = np.asarray(v, float)
+    return np.column_stack([v[:, 0], -v[:, 2], v[:, 1]])
+
+
+@pytest.mark.parametrize("bonded", [False, True])
+def test_out_of_plane_motion_is_the_rotated_plane_motion(bonded):
+    """The same collision (friction, sliding, rolling resistance) or bonded pair (normal,
+    shear, bending, the vectors turned with the pair) in the x-z plane, spinning about y,
+    gives the x-y run rotated: every law is frame-invariant, not only in the plane."""
+    p = soil.get_params("paper_table3", **NO_G)
+    if bonded:
+        r = p.radius_m
+        d0 = 2 * r * 1.03
+        xy = np.array([[0.3, 0.2], [0.3 + d0 * math.cos(0.5), 0.2 + d0 * math.sin(0.5)]])
+        rad = [r, r]
+        v = np.array([[0.01, -0.02], [-0.015, 0.01]])
+        w = np.array([3.0, -2.0])
+        kw = dict(bond_ij=np.array([[0, 1]]))
+        n = 3000
+    else:
+        rad = [0.0081, 0.0074]
+        xy = np.array([[0.30, 0.20], [0.3165, 0.2061]])
+        v = np.array([[1.0, 0.3], [-0.5, 0.0]])
+        w = np.array([40.0, -25.0])
+        kw = {}
+        n = 1500
+    a = sim3(p, in_plane(xy), rad, dt_s=2e-6, **kw)
+    b = sim3(p, _rot(in_plane(xy)), rad, dt_s=2e-6, **kw)
+    a.V[:, :2] = v
+    a.W[:, 2] = w
+    b.V[:] = _rot(a.V)
+    b.W[:] = _rot(a.W)
+    for _ in range(n):
+        a.advance(2e-6)
+        b.advance(2e-6)
+    assert np.abs(_rot(a.X) - b.X).max() < 1e-12
+    assert np.abs(_rot(a.V) - b.V).max() < 1e-9
+    assert np.abs(_rot(a.W) - b.W).max() < 1e-7
+    assert np.abs(b.W[:, 1] + w).min() > 0.1  # the spins changed (about -y, the rotated z)
+    if bonded:
+        assert b.bst[0] == 0
+        np.testing.assert_allclose(_rot(a.bf[:, :3]), b.bf[:, :3], atol=1e-9)
+        np.testing.assert_allclose(_rot(a.bf[:, 3:6]), b.bf[:, 3:6], atol=1e-12)
+
+
+def test_bonded_bed_at_rest_stays_at_rest_at_the_default_step():
+    """The step from the bed's bond-network bound (stable_dt_s) keeps a bonded, floor-tied
+    bed at rest under gravity: nothing grows, nothing breaks."""
+    p = soil.get_params("paper_table3")
+    bed = deposit3d(p, 0.15, 0.1, 0.08, seed=4)
+    b = sim3(p, bed.positions_m, bed.radii_m, length=0.15, width=0.1, depth=0.08,
+             bond_ij=bed.bond_ij, floor_bond=True)
+    assert b.dt_s == b.stable_dt_s()
+    b.advance(0.01)
+    e1 = b.kinetic_energy_J()
+    for _ in range(8):
+        b.advance(0.01)
+    # the settled bed carries only the bonds' formation transient: below a micro-joule,
+    # and not growing (an unstable step grows exponentially within a few hundred steps)
+    assert b.kinetic_energy_J() < max(1e-6, e1)
+    assert b.bonds_broken_tension + b.bonds_broken_shear == 0
+    assert np.linalg.norm(b.X - b.X0, axis=1).max() < 1e-3
 
 
 def test_bonded_pair_axial_period_along_z():
@@ -268,7 +366,8 @@ def test_deposit_is_deterministic_and_bonded():
     c = deposit3d(p, 0.15, 0.1, 0.08, seed=3)
     assert np.array_equal(a.positions_m, c.positions_m)
     assert np.array_equal(a.bond_ij, c.bond_ij)
-    assert a.n_bonds > a.n_particles  # a bonded packing (about 2.6 bonds per particle)
+    # a bonded packing: each particle bonded to 4-7 neighbours on average
+    assert 2.0 * a.n_bonds / a.n_particles > 4.0
     assert a.positions_m[:, 1].max() <= 0.4 * p.radius_m + 1e-12
     assert a.positions_m[:, 1].min() >= -0.08
 

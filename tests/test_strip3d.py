@@ -28,10 +28,12 @@ def test_quick_report(tmp_path, capsys):
             math.isfinite(t) and t > 0 for t in r["soil_torque_turn_peaks_Nm"])
         assert r["bonds_broken_tension"] + r["bonds_broken_shear"] > 0
     three = rep["runs"][0]
-    assert len(three["profile_z_mm"]) == len(three["profile_depth_mm"]) == 10  # 200 / 20 mm
+    # 20 mm bins centred on the knife's centre plane, to the walls at +-100 mm
+    assert three["profile_z_mm"] == [float(z) for z in range(-100, 101, 20)]
+    assert len(three["profile_depth_mm"]) == 11
     # the knife's strip is dug deeper than the soil at the walls, 25 mm beside its edges
     prof = np.array(three["profile_depth_mm"])
-    assert prof[4:6].mean() > prof[[0, -1]].mean()
+    assert prof[4:7].mean() > prof[[0, -1]].mean()
 
 
 def test_plane_over_seeds(capsys):
