@@ -54,11 +54,13 @@ FLOOR_BOND_RADII = 2.5
 #: strength (SideRestraint.support_factor). Set so that the plane bed's furrow at the
 #: paper's optimum equals that of the 3-D strip of the same soil, whose side soil is
 #: simulated particle by particle (soil.dem3d; docs/soil.md, "The 3-D check of the side
-#: support"): along the same knife path the 3-D strip gives 123.0 +- 2.9 mm (4 beds); the
-#: plane bed 151.0 / 129.0 / 120.8 / 122.3 mm at x1 / x3 / x3.5 / x4 (10 beds each), and a
-#: straight line in ln(factor) through every plane run (x1-x8) meets 123.0 mm at x4.3
-#: (bootstrap 5-95 %: x3.6-5.0). A calibration against our own 3-D model, not against
-#: field data.
+#: support"): along the same knife path the 3-D strip gives 120.9 +- 1.9 mm (4 beds); the
+#: plane bed 151.0 / 129.0 / 120.8 / 122.3 / 115.1 mm at x1 / x3 / x3.5 / x4 / x8 (10 beds
+#: each). The plane furrow flattens above x3.5, so the match fixes the factor from below
+#: (x3.5 or more); 4 is the smallest round value that matches. A straight line in
+#: ln(factor) through every plane run meets 120.9 mm at x4.8 (bootstrap 5-95 %: x4.2-5.4),
+#: an overestimate where the curve flattens. A calibration against our own 3-D model, not
+#: against field data.
 SIDE_SUPPORT_FACTOR = 4.0
 
 
