@@ -106,10 +106,14 @@ def _turn_peaks(torque: np.ndarray, traj: dict, lo_m: float, hi_m: float) -> lis
     return peaks
 
 
-def _furrow(depth_m: np.ndarray, lo_m: float, hi_m: float) -> dict:
+def _measured(lo_m: float, hi_m: float) -> slice:
+    """The columns wholly within [lo_m, hi_m]."""
     c = coupling.COLUMN_WIDTH_M
-    i0, i1 = int(math.ceil(lo_m / c)), int(math.floor(hi_m / c))
-    d = depth_m[i0:i1] * 1e3
+    return slice(int(math.ceil(lo_m / c)), int(math.floor(hi_m / c)))
+
+
+def _furrow(depth_m: np.ndarray, lo_m: float, hi_m: float) -> dict:
+    d = depth_m[_measured(lo_m, hi_m)] * 1e3
     return {"furrow_depth_mm": float(d.mean()), "furrow_depth_sd_mm": float(d.std()),
             "n_columns": int(d.size)}
 
@@ -162,9 +166,7 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
                   file=sys.stderr, flush=True)
     wall = time.perf_counter() - t1
     zmid = (np.arange(nz) - nzh) * zbin
-    c = coupling.COLUMN_WIDTH_M
-    i0, i1 = int(math.ceil(lo_m / c)), int(math.floor(hi_m / c))
-    profile = cell[i0:i1].mean(axis=0) * 1e3
+    profile = cell[_measured(lo_m, hi_m)].mean(axis=0) * 1e3
     torque = soil_shaft_torque_Nm(loads[:, :2], loads[:, 3], traj)
     peaks = _turn_peaks(torque, traj, lo_m, hi_m)
     out = {"model": "3d", "n_particles": bed.n_particles, "n_bonds": bed.n_bonds,
