@@ -2,7 +2,8 @@
 
 Disks in the plane stand for spheres in a slab one mean diameter thick (see
 :mod:`soil.params`); contacts are Hertz-Mindlin (no slip) with EPSD rolling resistance,
-bonds are Potyondy-Cundall parallel bonds (see :mod:`soil.laws`).
+bonds are Potyondy-Cundall parallel bonds (see :mod:`soil.laws`). :mod:`soil.dem3d` is the
+same soil in three dimensions, slower, which checks the plane model's side restraint.
 
 Typical use::
 
