@@ -250,17 +250,45 @@ def bin_cells(X, alive, prm, cell_start, cell_list):
 
 
 @njit_serial
-def build_pairs(X, R, alive, prm, cell_start, cell_list, nbr, ncnt, hist, XR, cnt):
-    """Verlet candidate pairs (j > i within r_i + r_j + skin) per particle, carrying the
-    contact histories of pairs that were already listed. Returns False on overflow."""
+def _near(i, X, R, prm, cell_start, cell_list, scale, extra, buf):
+    """The particles j > i of the 27 cells round i closer than ``scale (r_i + r_j) + extra``,
+    in cell order, into ``buf``; returns how many there are (more than ``len(buf)`` is an
+    overflow: only the first ``len(buf)`` are stored)."""
     nxc = int(prm[_NX])
     nyc = int(prm[_NY])
     nzc = int(prm[_NZ])
+    cx, cy, cz = _cell(X[i, 0], X[i, 1], X[i, 2], prm)
+    m = 0
+    for ax in range(max(cx - 1, 0), min(cx + 2, nxc)):
+        for ay in range(max(cy - 1, 0), min(cy + 2, nyc)):
+            for az in range(max(cz - 1, 0), min(cz + 2, nzc)):
+                c = (ax * nyc + ay) * nzc + az
+                for q in range(cell_start[c], cell_start[c + 1]):
+                    j = cell_list[q]
+                    if j <= i:
+                        continue
+                    dx = X[j, 0] - X[i, 0]
+                    dy = X[j, 1] - X[i, 1]
+                    dz = X[j, 2] - X[i, 2]
+                    lim = scale * (R[i] + R[j]) + extra
+                    if dx * dx + dy * dy + dz * dz >= lim * lim:
+                        continue
+                    if m < buf.shape[0]:
+                        buf[m] = j
+                    m += 1
+    return m
+
+
+@njit_serial
+def build_pairs(X, R, alive, prm, cell_start, cell_list, nbr, ncnt, hist, XR, cnt):
+    """Verlet candidate pairs (j > i within r_i + r_j + skin) per particle, carrying the
+    contact histories of pairs that were already listed. Returns False on overflow."""
     skin = prm[_SKIN]
     kmax = nbr.shape[1]
     n = X.shape[0]
     old_j = np.empty(kmax, dtype=np.int64)
     old_h = np.empty((kmax, 6))
+    near = np.empty(kmax, dtype=np.int64)
     bin_cells(X, alive, prm, cell_start, cell_list)
     ok = True
     for i in range(n):
@@ -275,42 +303,28 @@ def build_pairs(X, R, alive, prm, cell_start, cell_list, nbr, ncnt, hist, XR, cn
         XR[i, 2] = X[i, 2]
         if alive[i] == 0:
             continue
-        cx, cy, cz = _cell(X[i, 0], X[i, 1], X[i, 2], prm)
-        m = 0
-        for ax in range(max(cx - 1, 0), min(cx + 2, nxc)):
-            for ay in range(max(cy - 1, 0), min(cy + 2, nyc)):
-                for az in range(max(cz - 1, 0), min(cz + 2, nzc)):
-                    c = (ax * nyc + ay) * nzc + az
-                    for q in range(cell_start[c], cell_start[c + 1]):
-                        j = cell_list[q]
-                        if j <= i:
-                            continue
-                        dx = X[j, 0] - X[i, 0]
-                        dy = X[j, 1] - X[i, 1]
-                        dz = X[j, 2] - X[i, 2]
-                        lim = R[i] + R[j] + skin
-                        if dx * dx + dy * dy + dz * dz >= lim * lim:
-                            continue
-                        if m == kmax:
-                            ok = False
-                            cnt[_C_OVF] += 1
-                            continue
-                        # insertion by j, so that the order does not depend on the cells
-                        p = m
-                        while p > 0 and nbr[i, p - 1] > j:
-                            nbr[i, p] = nbr[i, p - 1]
-                            for cc in range(6):
-                                hist[i, p, cc] = hist[i, p - 1, cc]
-                            p -= 1
-                        nbr[i, p] = j
-                        found = -1
-                        for k in range(m0):
-                            if old_j[k] == j:
-                                found = k
-                                break
-                        for cc in range(6):
-                            hist[i, p, cc] = old_h[found, cc] if found >= 0 else 0.0
-                        m += 1
+        total = _near(i, X, R, prm, cell_start, cell_list, 1.0, skin, near)
+        if total > kmax:
+            ok = False
+            cnt[_C_OVF] += total - kmax
+        m = min(total, kmax)
+        for e in range(m):
+            j = near[e]
+            # insertion by j, so that the order does not depend on the cells
+            p = e
+            while p > 0 and nbr[i, p - 1] > j:
+                nbr[i, p] = nbr[i, p - 1]
+                for cc in range(6):
+                    hist[i, p, cc] = hist[i, p - 1, cc]
+                p -= 1
+            nbr[i, p] = j
+            found = -1
+            for k in range(m0):
+                if old_j[k] == j:
+                    found = k
+                    break
+            for cc in range(6):
+                hist[i, p, cc] = old_h[found, cc] if found >= 0 else 0.0
         ncnt[i] = m
     cnt[_C_REB] += 1
     return ok
@@ -696,26 +710,14 @@ def candidate_pairs(X, R, scale, prm, cell_start, cell_list):
     """All pairs (i < j) whose centre distance is below ``scale * (r_i + r_j)``, sorted."""
     alive = np.ones(X.shape[0], dtype=np.int64)
     bin_cells(X, alive, prm, cell_start, cell_list)
-    nxc = int(prm[_NX])
-    nyc = int(prm[_NY])
-    nzc = int(prm[_NZ])
+    near = np.empty(MAX_NEIGHBOURS, dtype=np.int64)
     out = []
     for i in range(X.shape[0]):
-        cx, cy, cz = _cell(X[i, 0], X[i, 1], X[i, 2], prm)
-        for ax in range(max(cx - 1, 0), min(cx + 2, nxc)):
-            for ay in range(max(cy - 1, 0), min(cy + 2, nyc)):
-                for az in range(max(cz - 1, 0), min(cz + 2, nzc)):
-                    c = (ax * nyc + ay) * nzc + az
-                    for q in range(cell_start[c], cell_start[c + 1]):
-                        j = cell_list[q]
-                        if j <= i:
-                            continue
-                        dx = X[j, 0] - X[i, 0]
-                        dy = X[j, 1] - X[i, 1]
-                        dz = X[j, 2] - X[i, 2]
-                        lim = scale * (R[i] + R[j])
-                        if dx * dx + dy * dy + dz * dz < lim * lim:
-                            out.append((i, j))
+        m = _near(i, X, R, prm, cell_start, cell_list, scale, 0.0, near)
+        if m > MAX_NEIGHBOURS:
+            raise ValueError("more than MAX_NEIGHBOURS particles within the bonding distance")
+        for e in range(m):
+            out.append((i, near[e]))
     res = np.empty((len(out), 2), dtype=np.int64)
     for k in range(len(out)):
         res[k, 0] = out[k][0]
