@@ -344,6 +344,14 @@ def check_dem_options(
                      f"({', '.join(soil.param_set_names())}) or a soil.SoilParams")
 
 
+def loosened_mask(displacement_m: np.ndarray, limit_m: np.ndarray | float,
+                  bond_damage: np.ndarray) -> np.ndarray:
+    """Which particles count as tilled: moved more than ``limit_m`` from their bed position
+    (``displacement_m``, m) or lost at least LOOSE_BOND_DAMAGE of their bonds (the fraction
+    ``bond_damage``). Boolean, one per particle; the plane env and the 3-D check share it."""
+    return (displacement_m > limit_m) | (bond_damage >= LOOSE_BOND_DAMAGE)
+
+
 def soil_tool(link: Linkage):
     """The soil's tool for a linkage: one contiguous polyline fixed in the rod frame (origin
     B, x along B->C), C -> gauge -> E -> knife -> tip, with a vertex at the strain gauge so
@@ -489,8 +497,8 @@ class DemBackend(_Backend):
         sim = self.sim
         lim = (LOOSE_DISPLACEMENT_RADII * self.bed_r if self.loose_displacement_m is None
                else self.loose_displacement_m)
-        moved = np.hypot(*(sim.positions_m - self.bed_xy).T) > lim
-        return moved | (sim.bond_damage >= LOOSE_BOND_DAMAGE)
+        return loosened_mask(np.hypot(*(sim.positions_m - self.bed_xy).T), lim,
+                             sim.bond_damage)
 
     def firm_depth_m(self) -> np.ndarray:
         """Per 10 mm column of the bin, from the particles' current positions: the depth

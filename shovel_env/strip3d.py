@@ -151,8 +151,9 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
     t1 = time.perf_counter()
 
     def till() -> None:
-        moved = np.linalg.norm(sim.X - x0, axis=1) > coupling.LOOSE_DISPLACEMENT_RADII * r
-        loose = (moved | (sim.bond_damage() >= coupling.LOOSE_BOND_DAMAGE)) & inx
+        loose = coupling.loosened_mask(np.linalg.norm(sim.X - x0, axis=1),
+                                       coupling.LOOSE_DISPLACEMENT_RADII * r,
+                                       sim.bond_damage()) & inx
         np.maximum.at(cell, (col[loose], zc[loose]), dep[loose])
         ls = loose & sel
         np.maximum.at(strip_cols, col[ls], dep[ls])
@@ -213,8 +214,9 @@ def run_plane(traj: dict, bin_length_m: float, depth_m: float, seed: int, lo_m: 
         force[k] = ld.total_force_N[0]
         moment[k] = ld.total_moment_Nm[0]
         if (k + 1) % every == 0 or k == n - 1:
-            moved = np.hypot(*(sim.positions_m - x0).T) > coupling.LOOSE_DISPLACEMENT_RADII * r
-            loose = (moved | (sim.bond_damage >= coupling.LOOSE_BOND_DAMAGE)) & inx
+            loose = coupling.loosened_mask(np.hypot(*(sim.positions_m - x0).T),
+                                           coupling.LOOSE_DISPLACEMENT_RADII * r,
+                                           sim.bond_damage) & inx
             np.maximum.at(depth, col[loose], dep[loose])
     wall = time.perf_counter() - t1
     torque = soil_shaft_torque_Nm(force, moment, traj)
