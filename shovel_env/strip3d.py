@@ -118,6 +118,17 @@ def _furrow(depth_m: np.ndarray, lo_m: float, hi_m: float) -> dict:
             "n_columns": int(d.size)}
 
 
+def _bed_columns(x0: np.ndarray, r: np.ndarray, bin_length_m: float):
+    """Per particle from its bed position (x along the bin, y up): its 10 mm column, whether
+    it lies in the bin, and the depth of its bottom below the surface (m, >= 0); and the
+    number of columns."""
+    ncol = int(math.ceil(bin_length_m / coupling.COLUMN_WIDTH_M))
+    col = np.clip((x0[:, 0] / coupling.COLUMN_WIDTH_M).astype(int), 0, ncol - 1)
+    inx = (x0[:, 0] >= 0) & (x0[:, 0] < bin_length_m)
+    dep = np.clip(-(x0[:, 1] - r), 0.0, None)
+    return col, inx, dep, ncol
+
+
 def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed: int,
            lo_m: float, hi_m: float, verbose: bool = False) -> dict:
     """The 3-D run (module doc); returns its report."""
@@ -132,19 +143,16 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
                 bond_ij=bed.bond_ij, tools=[traj["tool"]], floor_bond=True)
     half = 0.5 * float(np.max(traj["tool"].width_m))
     x0, r = bed.positions_m, bed.radii_m
-    ncol = int(math.ceil(bin_length_m / coupling.COLUMN_WIDTH_M))
+    col, inx, dep, ncol = _bed_columns(x0, r, bin_length_m)
     # the cross-section: 20 mm z-bins centred on the knife's centre plane (z = 0)
     zbin = 0.02
     nzh = int(math.ceil(0.5 * width_m / zbin - 0.5))
     nz = 2 * nzh + 1
     cell = np.zeros((ncol, nz))
-    col = np.clip((x0[:, 0] / coupling.COLUMN_WIDTH_M).astype(int), 0, ncol - 1)
     zc = np.clip(np.rint(x0[:, 2] / zbin).astype(int) + nzh, 0, nz - 1)
-    inx = (x0[:, 0] >= 0) & (x0[:, 0] < bin_length_m)
     # the furrow: only the particles whose bed position lay within the knife's half-width
     sel = inx & (np.abs(x0[:, 2]) < half)
     strip_cols = np.zeros(ncol)
-    dep = np.clip(-(x0[:, 1] - r), 0.0, None)
     n = len(traj["poses"])
     every = max(1, int(round(TILLAGE_EVERY_S / traj["dt_s"])))
     loads = np.zeros((n, 4))
@@ -198,11 +206,8 @@ def run_plane(traj: dict, bin_length_m: float, depth_m: float, seed: int, lo_m: 
     sim = soil.SoilSim(bed, tools=[traj["tool"]], dt_s="stable", threads=1,
                        walls=coupling.SOIL_WALLS, side=sr)
     x0, r = bed.positions_m.copy(), bed.radii_m.copy()
-    ncol = int(math.ceil(bin_length_m / coupling.COLUMN_WIDTH_M))
+    col, inx, dep, ncol = _bed_columns(x0, r, bin_length_m)
     depth = np.zeros(ncol)
-    col = np.clip((x0[:, 0] / coupling.COLUMN_WIDTH_M).astype(int), 0, ncol - 1)
-    inx = (x0[:, 0] >= 0) & (x0[:, 0] < bin_length_m)
-    dep = np.clip(-(x0[:, 1] - r), 0.0, None)
     n = len(traj["poses"])
     every = max(1, int(round(TILLAGE_EVERY_S / traj["dt_s"])))
     force = np.zeros((n, 2))
