@@ -14,6 +14,9 @@ walls at z = +-width_m/2). A plane :class:`soil.Tool` (a polyline in the x-y pla
 width per segment) becomes a rigid steel plate: each segment is a rectangle spanned by the
 segment and the z axis, ``width/2`` either side of z = 0, ``thickness/2`` thick on both
 faces. Tool poses and velocities are the plane ones (x, y, theta; vx, vy, omega_z).
+Each vertex is one contact, as in the plane kernel: beyond the end of a plate, a particle
+within its neighbour's half-width is pushed by the neighbour only (by the earlier plate
+where both offer the vertex line, by the later plate's face where it projects onto it).
 
 Laws (the equations of :mod:`soil.laws`, written with vectors; with every velocity in the
 x-y plane and every spin about z they are the plane kernel's, term by term, which
@@ -94,8 +97,8 @@ _C_BT, _C_BS, _C_TIE, _C_REB, _C_RET, _C_OVF, _C_NAN = 0, 1, 2, 3, 4, 5, 6
 _NC = 8
 
 # segment columns (tool frame) and world columns
-_SA_X, _SA_Y, _SB_X, _SB_Y, _S_HALF, _S_HW, _S_PREV_HW, _S_TOOL = range(8)
-_NSEG = 8
+_SA_X, _SA_Y, _SB_X, _SB_Y, _S_HALF, _S_HW, _S_PREV_HW, _S_TOOL, _S_NEXT_HW = range(9)
+_NSEG = 9
 
 
 @njit_serial
@@ -565,6 +568,13 @@ def _forces(X, V, W, F, T, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, wh, t
         vox = segw[s, 10]
         voy = segw[s, 11]
         wt = segw[s, 12]
+        next_hw = segw[s, 13]
+        # the successor's direction, for the end-of-plate rule (zero when there is none)
+        nex = 0.0
+        ney = 0.0
+        if next_hw >= 0.0:
+            nex = segw[s + 1, 2] - bx
+            ney = segw[s + 1, 3] - by
         ex = bx - ax
         ey = by - ay
         l2 = ex * ex + ey * ey
@@ -595,7 +605,9 @@ def _forces(X, V, W, F, T, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, wh, t
                         delta = ri + half - d0
                         hh = th[s, i]
                         if (delta <= 0.0 or d0 <= 0.0
-                                or (u <= 0.0 and prev_hw >= 0.0 and abs(pz) <= prev_hw)):
+                                or (u <= 0.0 and prev_hw >= 0.0 and abs(pz) <= prev_hw)
+                                or (u >= 1.0 and abs(pz) <= next_hw
+                                    and (px - bx) * nex + (py - by) * ney > 0.0)):
                             for cc in range(6):
                                 hh[cc] = 0.0
                             continue
@@ -633,7 +645,7 @@ def substeps(X, V, W, F, T, XR, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, 
     substeps. Returns False on a non-finite state or a neighbour overflow."""
     n = X.shape[0]
     ns = seg.shape[0]
-    segw = np.empty((ns, 13))
+    segw = np.empty((ns, 14))
     half_skin2 = 0.25 * prm[_SKIN] * prm[_SKIN]
     ld = prm[_LDAMP]
     for k in range(nsub):
@@ -682,6 +694,7 @@ def substeps(X, V, W, F, T, XR, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, 
             segw[s, 10] = tq[t, 3]
             segw[s, 11] = tq[t, 4]
             segw[s, 12] = tq[t, 5]
+            segw[s, 13] = seg[s, _S_NEXT_HW]
         _forces(X, V, W, F, T, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, wh, tie, segw,
                 th, tool_load, prm, cell_start, cell_list, dt, cnt)
         for i in range(n):
@@ -937,6 +950,8 @@ class Sim3D:
                 row[_S_HALF] = 0.5 * tool.thickness_m
                 row[_S_HW] = 0.5 * tool.width_m[s]
                 row[_S_PREV_HW] = 0.5 * tool.width_m[s - 1] if s > 0 else -1.0
+                row[_S_NEXT_HW] = (0.5 * tool.width_m[s + 1] if s < tool.n_segments - 1
+                                   else -1.0)
                 row[_S_TOOL] = t_idx
                 rows.append(row)
         self.seg = np.array(rows, dtype=np.float64).reshape(-1, _NSEG)

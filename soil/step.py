@@ -128,6 +128,7 @@ from .layout import (
     S_BY,
     S_HALF,
     S_PRED,
+    S_SUCC,
     S_TOOL,
     SD_C,
     SD_DF,
@@ -483,8 +484,12 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
     """Soil-steel contacts between particles and tool segments (thick polylines).
 
     Candidates come from the cells overlapping the segment's box grown by
-    r_max + half thickness + skin. A convex vertex is handled by the segment that ends
-    there only, so a particle on a corner is not pushed twice. ``seg_load[s]`` accumulates
+    r_max + half thickness + skin. Each vertex is one contact, not two: a particle whose
+    closest point is the vertex on both segments (beyond a convex corner) is pushed by the
+    segment that ends there only, and one past the end of a segment (clamped u = 1) that
+    projects onto its successor's face is pushed by that face only (the successor's face
+    is never farther than the vertex, so no contact is lost). Only a particle in a concave
+    corner, facing both faces, is pushed by both. ``seg_load[s]`` accumulates
     the force of the particles on the segment (N, slab) and its moment about the segment
     midpoint (N m), summed in particle order (so the sums do not depend on which cells the
     particles are binned in).
@@ -511,6 +516,12 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
         by = segw[s, SW_BY]
         half = seg[s, S_HALF]
         pred = seg_i[s, S_PRED]
+        # the successor's direction, for the end-of-segment rule (zero when there is none)
+        nex = 0.0
+        ney = 0.0
+        if seg_i[s, S_SUCC] != 0:
+            nex = segw[s + 1, SW_BX] - bx
+            ney = segw[s + 1, SW_BY] - by
         mx = 0.5 * (ax + bx)
         my = 0.5 * (ay + by)
         g = grow + half
@@ -532,7 +543,8 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
                     ddy = qy - py
                     d0 = math.sqrt(ddx * ddx + ddy * ddy)
                     delta = ri + half - d0
-                    if delta <= 0.0 or d0 <= 0.0 or (u <= 0.0 and pred != 0):
+                    if (delta <= 0.0 or d0 <= 0.0 or (u <= 0.0 and pred != 0)
+                            or (u >= 1.0 and (px - bx) * nex + (py - by) * ney > 0.0)):
                         th_t[s, i] = 0.0
                         th_r[s, i] = 0.0
                         continue

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from ._jit import njit_serial
-from .layout import NSF, NSI, S_AX, S_AY, S_BX, S_BY, S_HALF, S_PRED, S_TOOL
+from .layout import NSF, NSI, S_AX, S_AY, S_BX, S_BY, S_HALF, S_PRED, S_SUCC, S_TOOL
 from .params import is_real
 
 
@@ -102,6 +102,7 @@ def pack_tools(tools: list[Tool], slab_m: float):
             irow = np.zeros(NSI, dtype=np.int64)
             irow[S_TOOL] = t_idx
             irow[S_PRED] = 1 if s > 0 else 0
+            irow[S_SUCC] = 1 if s < tool.n_segments - 1 else 0
             irows.append(irow)
             scale.append(tool.width_m[s] / slab_m)
             mids.append(0.5 * (pts[s] + pts[s + 1]))

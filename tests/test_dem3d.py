@@ -182,6 +182,33 @@ def test_wider_plate_after_a_vertex_pushes_beyond_the_narrow_one():
     assert loads["single"][0] < 0  # the face pushed the particle to +x
 
 
+@pytest.mark.parametrize("turn", ["straight", "convex", "widening"])
+def test_a_plate_vertex_is_one_contact(turn):
+    """Just past a vertex (0.2 mm along the next plate, 1 mm into its face) a particle is
+    pushed once, by the next plate's face: the same load as from one long plate along that
+    face, as in the plane kernel (tests/test_soil_tool.py). "widening": the bar's 40 mm
+    plate then the knife's 150 mm one, the particle 10 mm off the centre plane (within both).
+    Round-off tolerance: the same law on the same overlap and normal."""
+    p = soil.get_params("paper_table3", **NO_G)
+    r = 0.008
+    a = math.radians(20.0) if turn == "convex" else 0.0
+    v = np.array([0.3, 0.2])
+    d1 = np.array([-math.sin(a), -math.cos(a)])
+    n1 = np.array([math.cos(a), -math.sin(a)])
+    w0 = 0.04 if turn == "widening" else 0.15
+    two = soil.Tool(points_local_m=[v + [0.0, 0.05], v, v + 0.05 * d1], width_m=[w0, 0.15])
+    one = soil.Tool(points_local_m=[v - 0.05 * d1, v + 0.05 * d1], width_m=[0.15])
+    gap = r + 0.5 * two.thickness_m - 1e-3
+    xy = v + 2e-4 * d1 + gap * n1
+    z = 0.01 if turn == "widening" else 0.0
+    loads = []
+    for tool in (two, one):
+        b = sim3(p, [[xy[0], xy[1], z]], [r], tools=[tool], dt_s=1e-6)
+        loads.append(b.advance(1e-6, poses=np.zeros((1, 3)), velocities=np.zeros((1, 3)))[0])
+    assert np.abs(loads[1][:3]).max() > 1e-3  # a real contact
+    np.testing.assert_allclose(loads[0], loads[1], rtol=1e-9, atol=1e-12)
+
+
 def _rot(v):
     """The rotation by 90 deg about x: (x, y, z) -> (x, -z, y), rows of vectors."""
     v = np.asarray(v, float)

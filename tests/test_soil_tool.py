@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -105,3 +107,56 @@ def test_sleeping_agrees_with_all_awake(bed, tmp_path_factory):
     moved = np.abs(ha - hs).sum() / n_tot
     print(f"column-count L1 difference {moved:.3f}")
     assert moved < 0.08  # stated tolerance 8 % of the particles
+
+
+def _one_step_force(tool, xy, params):
+    """The soil's total force on a still ``tool`` at the origin after one substep on a single
+    particle at ``xy`` (N, real width), and the particle's force (N, slab)."""
+    from soil.bed import Bed
+
+    r = params.radius_m
+    b = Bed.from_particles(params, np.array([xy]), np.array([r]), 1.0, 0.5)
+    sim = soil.SoilSim(b, tools=[tool], walls=(), sleep=False, dt_s=1e-6, threads=1)
+    loads = sim.advance(1e-6, poses=np.zeros((1, 3)), velocities=np.zeros((1, 3)))
+    return loads.total_force_N[0]
+
+
+@pytest.mark.parametrize("turn", ["straight", "convex"])
+def test_a_vertex_is_one_contact(turn):
+    """Just past a vertex (0.2 mm along the next segment, 1 mm into its face) a particle is
+    pushed once, by the next segment's face: the same force as from one long segment along
+    that face. Before session 9 the earlier segment's rounded end pushed it as well (twice
+    the force, 0.86 against 0.44 N in a review). Round-off tolerance: the same Hertz law on
+    the same overlap and normal, found on a differently cut segment."""
+    p = soil.get_params("paper_table3", gravity_m_s2=0.0)
+    r = p.radius_m
+    a = 0.0 if turn == "straight" else math.radians(20.0)  # the turn away from the particle
+    v = np.array([0.3, 0.2])
+    d1 = np.array([-math.sin(a), -math.cos(a)])  # the next segment's direction
+    n1 = np.array([math.cos(a), -math.sin(a)])  # its normal towards the particle
+    two = soil.Tool(points_local_m=[v + [0.0, 0.05], v, v + 0.05 * d1], width_m=[0.15, 0.15])
+    one = soil.Tool(points_local_m=[v - 0.05 * d1, v + 0.05 * d1], width_m=[0.15])
+    gap = r + 0.5 * two.thickness_m - 1e-3
+    xy = v + 2e-4 * d1 + gap * n1
+    f_two = _one_step_force(two, xy, p)
+    f_one = _one_step_force(one, xy, p)
+    assert np.linalg.norm(f_one) > 1.0  # a real contact
+    np.testing.assert_allclose(f_two, f_one, rtol=1e-9, atol=1e-12)
+
+
+def test_a_concave_corner_pushes_with_both_faces():
+    """In a concave corner (a right angle, the particle 1 mm into both faces) both faces
+    push: the force is the sum of the two faces' forces taken one at a time (round-off)."""
+    p = soil.get_params("paper_table3", gravity_m_s2=0.0)
+    r = p.radius_m
+    v = np.array([0.3, 0.2])
+    corner = soil.Tool(points_local_m=[v + [0.0, 0.05], v, v + [0.05, 0.0]],
+                       width_m=[0.15, 0.15])
+    gap = r + 0.5 * corner.thickness_m - 1e-3
+    xy = v + [gap, gap]
+    wall = soil.Tool(points_local_m=[v + [0.0, 0.05], v - [0.0, 0.05]], width_m=[0.15])
+    floor = soil.Tool(points_local_m=[v - [0.05, 0.0], v + [0.05, 0.0]], width_m=[0.15])
+    f = _one_step_force(corner, xy, p)
+    f_sum = _one_step_force(wall, xy, p) + _one_step_force(floor, xy, p)
+    assert f[0] < -1.0 and f[1] < -1.0  # pushed to +x and +y: the tool takes (-, -)
+    np.testing.assert_allclose(f, f_sum, rtol=1e-9, atol=1e-12)
