@@ -179,6 +179,7 @@ def ucs(params: SoilParams, seed: int = 0, w: float = UCS_W_M, h: float = UCS_H_
         "params": params.name,
         "peak_stress_kPa": float(s[k]),
         "strain_at_peak": float(strain[k]),
+        "max_strain": float(max_strain),
         "bonds_broken": sim.bonds_broken_tension + sim.bonds_broken_shear,
         "paper_ucs_kPa": 122.49,
         "paper_strain_at_peak": 0.0375,
@@ -310,8 +311,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--param", nargs="*", default=None, metavar="FIELD=VALUE",
                     help="override soil.SoilParams fields of the set (numbers), e.g. "
                          "bond_kn_Pa_m=8.16e7 (an exploration)")
-    ap.add_argument("--max-strain", type=float, default=0.08,
-                    help="ucs: axial strain at which the test stops (0 < s <= 0.5)")
+    ap.add_argument("--max-strain", type=float, default=None,
+                    help="ucs: axial strain at which the test stops (0 < s <= 0.5; default "
+                         "0.08, with --quick 0.01)")
     a = ap.parse_args(argv)
     p = get_params(a.params)
     try:
@@ -323,6 +325,10 @@ def main(argv: list[str] | None = None) -> int:
             p = p.replace(**over)
         except (TypeError, ValueError) as exc:
             ap.error(f"--param: {exc}")
+    if a.max_strain is None:
+        a.max_strain = 0.01 if a.quick else 0.08
+    elif a.test != "ucs":
+        ap.error(f"--max-strain applies to the ucs test only, not {a.test}")
     if not 0.0 < a.max_strain <= 0.5:
         ap.error(f"--max-strain {a.max_strain!r} must be in (0, 0.5]")
     if a.seeds < 1:
@@ -335,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
         stresses = (100.0, 400.0) if a.quick else NORMAL_STRESSES_KPA
         out = direct_shear(p, seeds=tuple(range(a.seeds)), stresses=stresses, **kw)
     elif a.test == "ucs":
-        out = (ucs(p, w=0.08, h=0.12, max_strain=0.01) if a.quick
+        out = (ucs(p, w=0.08, h=0.12, max_strain=a.max_strain) if a.quick
                else ucs(p, max_strain=a.max_strain))
     elif a.test == "restitution":
         if a.dt_s in ("default", "stable"):

@@ -38,6 +38,15 @@ def test_ucs_and_repose_json_structure():
     assert "angle_deg" in rp and rp["params"] == "paper_table3"
 
 
+def test_quick_ucs_takes_the_strain_limit():
+    """--max-strain sets where the quick test stops too (it was ignored with --quick): the
+    run stops there, so the peak is found at or before it (the strain of the last step)."""
+    r = run_cmd("ucs", "--quick", "--max-strain", "0.004")
+    assert r["max_strain"] == 0.004
+    assert 0.0 < r["strain_at_peak"] <= 0.004 * (1 + 1e-9)
+    assert run_cmd("ucs", "--quick")["max_strain"] == 0.01
+
+
 def test_param_overrides_and_max_strain_are_checked(capsys):
     """--param FIELD=NUMBER changes the set (the bond strength halves the quick sample's
     peak stress no further than to zero, and a field that does not exist, a value that is
@@ -54,6 +63,9 @@ def test_param_overrides_and_max_strain_are_checked(capsys):
         with pytest.raises(SystemExit):
             main(["ucs", "--quick", *bad])
         assert word in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a strain limit for a test that has none
+        main(["repose", "--quick", "--max-strain", "0.05"])
+    assert "--max-strain applies to the ucs test only" in capsys.readouterr().err
 
 
 def test_restitution_command_default_and_stable_steps():
