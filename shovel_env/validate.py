@@ -742,11 +742,12 @@ def validate(cfg: Settings, progress: Progress | None = None,
             wall_s=[e.wall_s for e in eps],
         )
     a, b = (field_points[k] for k in PAPER_FIELD_POINTS)
+    # each ratio is the load at the second field point (0.3 m/s, 140 r/min) over the first
     trend = {}
     for q in ("torque", "bending"):
         ours_a, ours_b = a[q]["ours"], b[q]["ours"]
         trend[q] = dict(
-            ours_low_over_high_speed=(ours_b / ours_a) if ours_a and ours_b else None,
+            ours=(ours_b / ours_a) if ours_a and ours_b else None,
             paper_sim=b[q]["paper_sim"] / a[q]["paper_sim"],
             field=b[q]["field"] / a[q]["field"],
             reproduced=bool(ours_a is not None and ours_b is not None and ours_b < ours_a),
@@ -1065,7 +1066,7 @@ def markdown(report: dict[str, Any]) -> str:
     lines += ["", "Trend (load at 0.3 m/s, 140 r/min over load at 0.2 m/s, 90 r/min):", ""]
     for q, t in report["trend"].items():
         lines.append(
-            f"- {q}: ours {_f(t['ours_low_over_high_speed'], 2)},"
+            f"- {q}: ours {_f(t['ours'], 2)},"
             f" paper sim {_f(t['paper_sim'], 2)},"
             f" field {_f(t['field'], 2)}: {'reproduced' if t['reproduced'] else 'NOT reproduced'}"
         )
@@ -1185,7 +1186,7 @@ def disagreements(report: dict[str, Any]) -> list[str]:
         if not t["reproduced"]:
             out.append(
                 f"- trend {q}: our load does not fall from {ka} to {kb} (ratio "
-                f"{_f(t['ours_low_over_high_speed'], 2)}, paper sim {t['paper_sim']:.2f}). The "
+                f"{_f(t['ours'], 2)}, paper sim {t['paper_sim']:.2f}). The "
                 f"bite pitch barely changes ({pa:.0f} vs {pb:.0f} mm, V*60/N) while the knife "
                 "moves faster, and our bonded soil has no rate weakening: faster bites cost "
                 "more. " + _trend_confidence(t)

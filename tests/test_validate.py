@@ -83,6 +83,13 @@ def test_comparisons(quick: tuple[dict[str, Any], Path]) -> None:
             assert c["paper_sim"] > 0 and c["field"] > 0
             assert c["rel_error"] == pytest.approx((c["ours"] - c["field"]) / c["field"])
         assert all(t >= 1 for t in p["turns_measured"]), name
+    # the trend ratios: the second field point's load over the first's, ours and the paper's
+    lo, hi = (fp[k] for k in validate.PAPER_FIELD_POINTS)
+    for q, t in report["trend"].items():
+        assert t["ours"] == pytest.approx(hi[q]["ours"] / lo[q]["ours"], rel=1e-12), q
+        assert t["field"] == pytest.approx(hi[q]["field"] / lo[q]["field"], rel=1e-12), q
+        assert t["field"] < 1.0  # the paper's trend: loads fall at 0.3 m/s, 140 r/min
+        assert t["reproduced"] == (t["ours"] < 1.0), q
     till = report["tillage"]
     for k in ("depth", "depth_sd", "depth_stability", "pitch", "pitch_sd", "pitch_stability"):
         assert COMPARISON_KEYS <= set(till[k]), k
