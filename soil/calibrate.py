@@ -10,7 +10,8 @@ direct-shear
     (consolidation for ``CONSOLIDATE_S``), then the upper box (side walls and platen) moves
     at ``SHEAR_SPEED_M_S`` along x with the servo still on. The shear stress is the force the
     upper box needs over ``W x slab``; its peak at each normal stress (100, 200, 300, 400 kPa
-    as in the paper) is fitted by least squares to ``tau = c + sigma tan(phi)``.
+    as in the paper, or ``--normal-stress-kPa``) is fitted by least squares to
+    ``tau = c + sigma tan(phi)``.
 ucs
     A bonded 2:1 sample (0.12 x 0.24 m) on the floor, sides free, compressed by a top platen
     moving down at ``UCS_SPEED_M_S``; peak axial stress and the axial strain at the peak.
@@ -311,6 +312,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--param", nargs="*", default=None, metavar="FIELD=VALUE",
                     help="override soil.SoilParams fields of the set (numbers), e.g. "
                          "bond_kn_Pa_m=8.16e7 (an exploration)")
+    ap.add_argument("--normal-stress-kPa", type=float, nargs="+", default=None, metavar="S",
+                    help="direct-shear: the normal stresses (kPa, at least two different, "
+                         "each in (0, 1000]; default 100 200 300 400 as in the paper)")
     ap.add_argument("--max-strain", type=float, default=None,
                     help="ucs: axial strain at which the test stops (0 < s <= 0.5; default "
                          "0.08, with --quick 0.01)")
@@ -325,6 +329,13 @@ def main(argv: list[str] | None = None) -> int:
             p = p.replace(**over)
         except (TypeError, ValueError) as exc:
             ap.error(f"--param: {exc}")
+    if a.normal_stress_kPa is not None:
+        if a.test != "direct-shear":
+            ap.error(f"--normal-stress-kPa applies to the direct-shear test only, not {a.test}")
+        bad = [v for v in a.normal_stress_kPa if not (math.isfinite(v) and 0.0 < v <= 1000.0)]
+        if bad or len(set(a.normal_stress_kPa)) < 2:
+            ap.error(f"--normal-stress-kPa {a.normal_stress_kPa}: need at least two different "
+                     "values, each in (0, 1000] kPa")
     if a.max_strain is None:
         a.max_strain = 0.01 if a.quick else 0.08
     elif a.test != "ucs":
@@ -339,6 +350,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.test == "direct-shear":
         kw = dict(w=0.1, h=0.06, distance=0.003) if a.quick else {}
         stresses = (100.0, 400.0) if a.quick else NORMAL_STRESSES_KPA
+        if a.normal_stress_kPa is not None:
+            stresses = tuple(a.normal_stress_kPa)
         out = direct_shear(p, seeds=tuple(range(a.seeds)), stresses=stresses, **kw)
     elif a.test == "ucs":
         out = (ucs(p, w=0.08, h=0.12, max_strain=a.max_strain) if a.quick

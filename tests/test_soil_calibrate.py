@@ -31,6 +31,27 @@ def test_direct_shear_json_structure():
     assert all(t > 0 for t in r["peak_shear_kPa"])
 
 
+def test_direct_shear_takes_normal_stresses(capsys):
+    """--normal-stress-kPa sets the stresses (a low-stress test of the env's soil); fewer
+    than two different values, a value out of (0, 1000] kPa, or another test, is refused."""
+    from soil.calibrate import main
+
+    r = run_cmd("direct-shear", "--quick", "--seeds", "1", "--params", "paper_table3",
+                "--normal-stress-kPa", "20", "40")
+    assert r["target_normal_stress_kPa"] == [20.0, 40.0]
+    # the servo holds the platen near the set stresses (quick run: 25 %)
+    assert r["normal_stress_kPa"] == pytest.approx([20.0, 40.0], rel=0.25)
+    for bad in (["--normal-stress-kPa", "20"], ["--normal-stress-kPa", "20", "20"],
+                ["--normal-stress-kPa", "0", "20"], ["--normal-stress-kPa", "20", "nan"],
+                ["--normal-stress-kPa", "20", "2000"]):
+        with pytest.raises(SystemExit):
+            main(["direct-shear", "--quick", *bad])
+        assert "--normal-stress-kPa" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["ucs", "--quick", "--normal-stress-kPa", "20", "40"])
+    assert "direct-shear test only" in capsys.readouterr().err
+
+
 def test_ucs_and_repose_json_structure():
     u = run_cmd("ucs", "--quick")
     assert {"peak_stress_kPa", "strain_at_peak"} <= set(u) and u["peak_stress_kPa"] >= 0
