@@ -54,13 +54,14 @@ FLOOR_BOND_RADII = 2.5
 #: strength (SideRestraint.support_factor). Set so that the plane bed's furrow at the
 #: paper's optimum equals that of the 3-D strip of the same soil, whose side soil is
 #: simulated particle by particle (soil.dem3d; docs/soil.md, "The 3-D check of the side
-#: support"): along the same knife path the 3-D strip gives 120.9 +- 1.9 mm (4 beds); the
-#: plane bed 151.0 / 129.0 / 120.8 / 122.3 / 115.1 mm at x1 / x3 / x3.5 / x4 / x8 (10 beds
-#: each). The plane furrow flattens above x3.5, so the match fixes the factor from below
-#: (x3.5 or more); 4 is the smallest round value that matches. A straight line in
-#: ln(factor) through every plane run meets 120.9 mm at x4.8 (bootstrap 5-95 %: x4.2-5.4),
-#: an overestimate where the curve flattens. A calibration against our own 3-D model, not
-#: against field data.
+#: support" and "The vertex fix"). Session 8: the 3-D strip gave 120.9 +- 1.9 mm (4 beds),
+#: the plane bed 151.0 / 129.0 / 120.8 / 122.3 / 115.1 mm at x1 / x3 / x3.5 / x4 / x8 (10 beds
+#: each), and 4 was the smallest round value that matched. Session 9, with a tool vertex
+#: one contact in both kernels: 3-D 124.7 / 124.1 mm (beds 0 / 1), plane 148.2 / 126.4 /
+#: 123.1 / 121.2 / 115.7 mm at x1 / x3 / x3.5 / x4 / x8 (30 beds each); the plane curve
+#: crosses the 3-D mean near x3.4 and lies 3 mm below it at x4, inside the spread. At the
+#: fast field point (0.3 m/s, 140 r/min) 3-D 119.0 / 118.4 mm, plane 117.0 mm at x4. A
+#: calibration against our own 3-D model, not against field data.
 SIDE_SUPPORT_FACTOR = 4.0
 
 
