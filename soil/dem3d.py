@@ -16,7 +16,10 @@ segment and the z axis, ``width/2`` either side of z = 0, ``thickness/2`` thick 
 faces. Tool poses and velocities are the plane ones (x, y, theta; vx, vy, omega_z).
 Each vertex is one contact, as in the plane kernel: beyond the end of a plate, a particle
 within its neighbour's half-width is pushed by the neighbour only (by the earlier plate
-where both offer the vertex line, by the later plate's face where it projects onto it).
+where both offer the vertex line, by the later plate's face where it projects onto it),
+and one beside a narrow plate's corner where the plate widens is pushed by the wider plate
+only (its edge is never farther). Only concave corners (in the plane, or the inner corner
+of a widening beside the narrow plate's side edge) are touched by two plates.
 
 Laws (the equations of :mod:`soil.laws`, written with vectors; with every velocity in the
 x-y plane and every spin about z they are the plane kernel's, term by term, which
@@ -604,10 +607,19 @@ def _forces(X, V, W, F, T, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, wh, t
                         ri = R[i]
                         delta = ri + half - d0
                         hh = th[s, i]
+                        apz = abs(pz)
+                        # one contact per vertex (module docstring): beyond this plate's
+                        # start or end, a neighbour that is never farther takes the particle:
+                        # one whose plate spans its z (at the start: always the earlier one;
+                        # at the end: the later one where the particle projects onto its
+                        # face), or a wider one beyond this plate's half-width
                         if (delta <= 0.0 or d0 <= 0.0
-                                or (u <= 0.0 and prev_hw >= 0.0 and abs(pz) <= prev_hw)
-                                or (u >= 1.0 and abs(pz) <= next_hw
-                                    and (px - bx) * nex + (py - by) * ney > 0.0)):
+                                or (u <= 0.0 and prev_hw >= 0.0
+                                    and (apz <= prev_hw or (prev_hw > hw and apz > hw)))
+                                or (u >= 1.0 and next_hw >= 0.0
+                                    and ((apz <= next_hw
+                                          and (px - bx) * nex + (py - by) * ney > 0.0)
+                                         or (next_hw > hw and apz > hw)))):
                             for cc in range(6):
                                 hh[cc] = 0.0
                             continue

@@ -18,7 +18,8 @@ class Tool:
 
     Attributes:
         points_local_m: (K, 2) vertices in the tool body frame (m), K >= 2; world
-            coordinates are ``pose_xy + R(theta) @ p``. Segment i joins points i and i + 1.
+            coordinates are ``pose_xy + R(theta) @ p``. Segment i joins points i and
+            i + 1; no two consecutive points may coincide.
         width_m: (K - 1,) real width of each segment across the cut (m, > 0); the slab's
             force on a segment is multiplied by ``width / slab_thickness``.
         thickness_m: steel thickness of the polyline (m, >= 0): the contact surface lies
@@ -35,6 +36,11 @@ class Tool:
             raise ValueError(f"points_local_m has shape {pts.shape}, must be (K >= 2, 2)")
         if not np.all(np.isfinite(pts)):
             raise ValueError(f"points_local_m must be finite, got {pts.tolist()}")
+        seg_len = np.hypot(*np.diff(pts, axis=0).T)
+        if np.any(seg_len <= 0.0):
+            k = int(np.argmax(seg_len <= 0.0))
+            raise ValueError(f"points_local_m: points {k} and {k + 1} coincide at "
+                             f"{pts[k].tolist()}; every segment must have a length > 0 m")
         w = np.array(self.width_m, dtype=np.float64).reshape(-1)
         if w.shape != (pts.shape[0] - 1,):
             raise ValueError(f"width_m has shape {w.shape}, must be ({pts.shape[0] - 1},)")

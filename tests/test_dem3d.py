@@ -182,25 +182,42 @@ def test_wider_plate_after_a_vertex_pushes_beyond_the_narrow_one():
     assert loads["single"][0] < 0  # the face pushed the particle to +x
 
 
-@pytest.mark.parametrize("turn", ["straight", "convex", "widening"])
-def test_a_plate_vertex_is_one_contact(turn):
-    """Just past a vertex (0.2 mm along the next plate, 1 mm into its face) a particle is
-    pushed once, by the next plate's face: the same load as from one long plate along that
-    face, as in the plane kernel (tests/test_soil_tool.py). "widening": the bar's 40 mm
-    plate then the knife's 150 mm one, the particle 10 mm off the centre plane (within both).
-    Round-off tolerance: the same law on the same overlap and normal."""
+@pytest.mark.parametrize("case", ["straight", "convex", "widening", "widening_beyond",
+                                  "widening_wedge", "narrowing_beyond"])
+def test_a_plate_vertex_is_one_contact(case):
+    """Near a vertex a particle is pushed as by the one plate that is nearest, as in the plane
+    kernel (tests/test_soil_tool.py): the load equals that of that plate alone. The particle
+    sits 0.2 mm along the next plate, 1 mm into its face, except in the wedge (outside a
+    convex 20 deg bend, on the bisector). Widths: bar 40 mm then knife 150 mm ("widening"),
+    or the reverse ("narrowing"); z is 10 mm (within both half-widths), 21 mm (beside the
+    narrow plate's corner, 9.1 mm from it, within reach) or 30 mm (beyond the narrow one).
+    Before session 9 the earlier plate's end pushed as well in every case but the last two;
+    the wedge beside a widening was still pushed twice (392 against 202 N in a review) until
+    its own rule. Round-off tolerance: the same law on the same overlap and normal."""
     p = soil.get_params("paper_table3", **NO_G)
     r = 0.008
-    a = math.radians(20.0) if turn == "convex" else 0.0
+    wedge = case == "widening_wedge"
+    a = math.radians(20.0) if case == "convex" or wedge else 0.0
     v = np.array([0.3, 0.2])
     d1 = np.array([-math.sin(a), -math.cos(a)])
     n1 = np.array([math.cos(a), -math.sin(a)])
-    w0 = 0.04 if turn == "widening" else 0.15
-    two = soil.Tool(points_local_m=[v + [0.0, 0.05], v, v + 0.05 * d1], width_m=[w0, 0.15])
-    one = soil.Tool(points_local_m=[v - 0.05 * d1, v + 0.05 * d1], width_m=[0.15])
+    w0, w1 = {"widening": (0.04, 0.15), "widening_beyond": (0.04, 0.15),
+              "widening_wedge": (0.04, 0.15), "narrowing_beyond": (0.15, 0.04)}.get(
+        case, (0.15, 0.15))
+    two = soil.Tool(points_local_m=[v + [0.0, 0.05], v, v + 0.05 * d1], width_m=[w0, w1])
     gap = r + 0.5 * two.thickness_m - 1e-3
-    xy = v + 2e-4 * d1 + gap * n1
-    z = 0.01 if turn == "widening" else 0.0
+    if wedge:  # outside the bend: the vertex is the nearest point of both plates in the plane
+        m = np.array([1.0, 0.0]) + n1
+        xy = v + gap * m / np.linalg.norm(m)
+        one = soil.Tool(points_local_m=[v, v + 0.05 * d1], width_m=[w1])  # the wide plate
+    elif case == "narrowing_beyond":  # beyond the narrow plate: the wide plate's end edge
+        xy = v + 2e-4 * d1 + gap * n1
+        one = soil.Tool(points_local_m=[v + [0.0, 0.05], v], width_m=[w0])
+    else:
+        xy = v + 2e-4 * d1 + gap * n1
+        one = soil.Tool(points_local_m=[v - 0.05 * d1, v + 0.05 * d1], width_m=[w1])
+    z = {"widening": 0.01, "widening_beyond": 0.021, "widening_wedge": 0.021,
+         "narrowing_beyond": 0.03}.get(case, 0.0)
     loads = []
     for tool in (two, one):
         b = sim3(p, [[xy[0], xy[1], z]], [r], tools=[tool], dt_s=1e-6)

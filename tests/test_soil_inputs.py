@@ -114,6 +114,10 @@ def test_bad_tool_and_bed_inputs(small_bed):
         soil.Tool(points_local_m=[[0, 0], [0, -0.05]], width_m=[0.0])
     with pytest.raises(ValueError, match="points_local_m"):
         soil.Tool(points_local_m=[[0, 0]], width_m=[])
+    # a zero-length segment (a repeated point) would make a vertex of three segments
+    with pytest.raises(ValueError, match="points 1 and 2 coincide"):
+        soil.Tool(points_local_m=[[0, 0], [0, -0.05], [0, -0.05], [0.01, -0.1]],
+                  width_m=[0.1, 0.1, 0.1])
     with pytest.raises(ValueError, match="radii_m"):
         Bed.from_particles(small_bed.params, np.zeros((1, 2)), np.array([-1.0]), 1.0, 1.0)
     with pytest.raises(ValueError, match="length_m"):

@@ -144,6 +144,37 @@ def test_a_vertex_is_one_contact(turn):
     np.testing.assert_allclose(f_two, f_one, rtol=1e-9, atol=1e-12)
 
 
+def test_outside_a_convex_vertex_and_between_two_tools():
+    """Outside a convex bend (20 deg, on the bisector, 1 mm into the vertex's rounded end) the
+    vertex is the nearest point of both segments: the particle is pushed once, as by the
+    earlier segment alone. Two separate tools meeting at that point are two bodies: each
+    pushes, and the force is the sum of each alone (round-off)."""
+    p = soil.get_params("paper_table3", gravity_m_s2=0.0)
+    r = p.radius_m
+    a = math.radians(20.0)
+    v = np.array([0.3, 0.2])
+    d1 = np.array([-math.sin(a), -math.cos(a)])
+    n1 = np.array([math.cos(a), -math.sin(a)])
+    m = np.array([1.0, 0.0]) + n1
+    bend = soil.Tool(points_local_m=[v + [0.0, 0.05], v, v + 0.05 * d1], width_m=[0.15, 0.15])
+    first = soil.Tool(points_local_m=[v + [0.0, 0.05], v], width_m=[0.15])
+    second = soil.Tool(points_local_m=[v, v + 0.05 * d1], width_m=[0.15])
+    xy = v + (r + 0.5 * bend.thickness_m - 1e-3) * m / np.linalg.norm(m)
+    f_bend = _one_step_force(bend, xy, p)
+    f_first = _one_step_force(first, xy, p)
+    assert np.linalg.norm(f_first) > 1.0
+    np.testing.assert_allclose(f_bend, f_first, rtol=1e-9, atol=1e-12)
+    # two tools: one step with both, against each on its own
+    from soil.bed import Bed
+
+    b = Bed.from_particles(p, np.array([xy]), np.array([r]), 1.0, 0.5)
+    sim = soil.SoilSim(b, tools=[first, second], walls=(), sleep=False, dt_s=1e-6, threads=1)
+    loads = sim.advance(1e-6, poses=np.zeros((2, 3)), velocities=np.zeros((2, 3)))
+    np.testing.assert_allclose(loads.total_force_N[0], f_first, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(loads.total_force_N[1], _one_step_force(second, xy, p),
+                               rtol=1e-9, atol=1e-12)
+
+
 def test_a_concave_corner_pushes_with_both_faces():
     """In a concave corner (a right angle, the particle 1 mm into both faces) both faces
     push: the force is the sum of the two faces' forces taken one at a time (round-off)."""
