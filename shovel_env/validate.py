@@ -1207,11 +1207,11 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             "soil beside the knife's strip, docs/soil.md \"The side support sets the "
             "furrow\"). Its strength is four times the direct shear's "
             "(SideRestraint.support_factor), the factor at which the plane furrow equals "
-            "that of a 3-D strip of the same soil along the same knife path (124.4 mm over two "
-            "beds at the optimum, 118.7 mm at 0.3 m/s, 140 r/min; "
+            "that of a 3-D strip of the same soil along the same knife path (120.2 mm over four "
+            "beds at the optimum, 118.6 mm over two at 0.3 m/s, 140 r/min; "
             "python -m shovel_env.strip3d; docs/soil.md \"The 3-D check of the side "
             "support\"), a calibration against our own 3-D model, not the field. The 3-D "
-            "strip itself digs 22 mm deeper than the paper's furrow, so the excess that is "
+            "strip itself digs 18 mm deeper than the paper's furrow, so the excess that is "
             "left is not the plane approximation."
         )
     out.append(

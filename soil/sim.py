@@ -57,11 +57,11 @@ FLOOR_BOND_RADII = 2.5
 #: support" and "The vertex fix"). Session 8: the 3-D strip gave 120.9 +- 1.9 mm (4 beds),
 #: the plane bed 151.0 / 129.0 / 120.8 / 122.3 / 115.1 mm at x1 / x3 / x3.5 / x4 / x8 (10 beds
 #: each), and 4 was the smallest round value that matched. Session 9, with a tool vertex
-#: one contact in both kernels: 3-D 124.7 / 124.1 mm (beds 0 / 1), plane 148.2 / 126.4 /
-#: 123.1 / 121.2 / 115.7 mm at x1 / x3 / x3.5 / x4 / x8 (30 beds each); the plane curve
-#: crosses the 3-D mean near x3.4 and lies 3 mm below it at x4, inside the spread. At the
-#: fast field point (0.3 m/s, 140 r/min) 3-D 119.0 / 118.4 mm, plane 117.0 mm at x4. A
-#: calibration against our own 3-D model, not against field data.
+#: one contact in both kernels: 3-D 120.2 +- 2.7 mm (beds 0-3), plane 148.2 / 126.4 / 123.1
+#: / 121.2 / 115.7 mm at x1 / x3 / x3.5 / x4 / x8 (30 beds each); the plane curve meets the
+#: 3-D mean near x4.5 and lies 1.0 mm deeper at x4, inside the spread. At the fast field
+#: point (0.3 m/s, 140 r/min) 3-D 118.8 / 118.4 mm, plane 117.0 mm at x4. A calibration
+#: against our own 3-D model, not against field data.
 SIDE_SUPPORT_FACTOR = 4.0
 
 
