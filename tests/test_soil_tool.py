@@ -109,16 +109,21 @@ def test_sleeping_agrees_with_all_awake(bed, tmp_path_factory):
     assert moved < 0.08  # stated tolerance 8 % of the particles
 
 
-def _one_step_force(tool, xy, params):
-    """The soil's total force on a still ``tool`` at the origin after one substep on a single
-    particle at ``xy`` (N, real width), and the particle's force (N, slab)."""
+def _one_step_forces(tools, xy, params):
+    """The soil's total force on each of the still ``tools`` (at the origin) after one
+    substep on a single particle at ``xy``: (n_tools, 2), N, real width."""
     from soil.bed import Bed
 
     r = params.radius_m
     b = Bed.from_particles(params, np.array([xy]), np.array([r]), 1.0, 0.5)
-    sim = soil.SoilSim(b, tools=[tool], walls=(), sleep=False, dt_s=1e-6, threads=1)
-    loads = sim.advance(1e-6, poses=np.zeros((1, 3)), velocities=np.zeros((1, 3)))
-    return loads.total_force_N[0]
+    sim = soil.SoilSim(b, tools=list(tools), walls=(), sleep=False, dt_s=1e-6, threads=1)
+    still = np.zeros((len(tools), 3))
+    return sim.advance(1e-6, poses=still, velocities=still).total_force_N
+
+
+def _one_step_force(tool, xy, params):
+    """The soil's total force on a still ``tool`` alone (N, real width); see above."""
+    return _one_step_forces([tool], xy, params)[0]
 
 
 @pytest.mark.parametrize("turn", ["straight", "convex"])
@@ -165,14 +170,9 @@ def test_outside_a_convex_vertex_and_between_two_tools():
     assert np.linalg.norm(f_first) > 1.0
     np.testing.assert_allclose(f_bend, f_first, rtol=1e-9, atol=1e-12)
     # two tools: one step with both, against each on its own
-    from soil.bed import Bed
-
-    b = Bed.from_particles(p, np.array([xy]), np.array([r]), 1.0, 0.5)
-    sim = soil.SoilSim(b, tools=[first, second], walls=(), sleep=False, dt_s=1e-6, threads=1)
-    loads = sim.advance(1e-6, poses=np.zeros((2, 3)), velocities=np.zeros((2, 3)))
-    np.testing.assert_allclose(loads.total_force_N[0], f_first, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(loads.total_force_N[1], _one_step_force(second, xy, p),
-                               rtol=1e-9, atol=1e-12)
+    both = _one_step_forces([first, second], xy, p)
+    np.testing.assert_allclose(both[0], f_first, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(both[1], _one_step_force(second, xy, p), rtol=1e-9, atol=1e-12)
 
 
 def test_a_concave_corner_pushes_with_both_faces():
