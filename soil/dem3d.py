@@ -19,7 +19,10 @@ within its neighbour's half-width is pushed by the neighbour only (by the earlie
 where both offer the vertex line, by the later plate's face where it projects onto it),
 and one beside a narrow plate's corner where the plate widens is pushed by the wider plate
 only (its edge is never farther). Only concave corners (in the plane, or the inner corner
-of a widening beside the narrow plate's side edge) are touched by two plates.
+of a widening beside the narrow plate's side edge) are touched by two plates. A contact
+that passes from one plate to the next of the same tool (either way) keeps its tangential
+and rolling springs, unless the plate that takes it has a contact of its own with that
+particle.
 
 Laws (the equations of :mod:`soil.laws`, written with vectors; with every velocity in the
 x-y plane and every spin about z they are the plane kernel's, term by term, which
@@ -361,6 +364,15 @@ def _apply_contact(F, T, i, j, fn, nx, ny, nz, ftx, fty, ftz, mx, my, mz, ai, aj
 
 
 @njit_serial
+def _unused(h):
+    """True where a contact history row (6 springs) is all zero: no contact last step."""
+    for c in range(6):
+        if h[c] != 0.0:
+            return False
+    return True
+
+
+@njit_serial
 def _forces(X, V, W, F, T, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, wh, tie, segw,
             th, tool_load, prm, cell_start, cell_list, dt, cnt):
     n = X.shape[0]
@@ -613,16 +625,30 @@ def _forces(X, V, W, F, T, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, wh, t
                         # one whose plate spans its z (at the start: always the earlier one;
                         # at the end: the later one where the particle projects onto its
                         # face), or a wider one beyond this plate's half-width
-                        if (delta <= 0.0 or d0 <= 0.0
+                        onward = (px - bx) * nex + (py - by) * ney
+                        to_next = (u >= 1.0 and next_hw >= 0.0
+                                   and ((apz <= next_hw and onward > 0.0)
+                                        or (next_hw > hw and apz > hw)))
+                        if (delta <= 0.0 or d0 <= 0.0 or to_next
                                 or (u <= 0.0 and prev_hw >= 0.0
-                                    and (apz <= prev_hw or (prev_hw > hw and apz > hw)))
-                                or (u >= 1.0 and next_hw >= 0.0
-                                    and ((apz <= next_hw
-                                          and (px - bx) * nex + (py - by) * ney > 0.0)
-                                         or (next_hw > hw and apz > hw)))):
+                                    and (apz <= prev_hw or (prev_hw > hw and apz > hw)))):
+                            if to_next and _unused(th[s + 1, i]):
+                                # the contact slides on to the next plate: its springs go
+                                # with it
+                                for cc in range(6):
+                                    th[s + 1, i, cc] = hh[cc]
                             for cc in range(6):
                                 hh[cc] = 0.0
                             continue
+                        if (next_hw >= 0.0 and onward <= 0.0 and _unused(hh)
+                                and not _unused(th[s + 1, i])
+                                and (apz <= hw or (hw > next_hw and apz > next_hw))):
+                            # a contact coming back from the next plate, which leaves it to
+                            # this one (its start rule above, with this plate as the
+                            # earlier one): take its springs
+                            for cc in range(6):
+                                hh[cc] = th[s + 1, i, cc]
+                                th[s + 1, i, cc] = 0.0
                         nx = ddx / d0
                         ny = ddy / d0
                         nz = ddz / d0

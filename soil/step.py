@@ -489,7 +489,10 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
     segment that ends there only, and one past the end of a segment (clamped u = 1) that
     projects onto its successor's face is pushed by that face only (the successor's face
     is never farther than the vertex, so no contact is lost). Only a particle in a concave
-    corner, facing both faces, is pushed by both. ``seg_load[s]`` accumulates
+    corner, facing both faces, is pushed by both. A contact that passes from one segment
+    to the next of the same tool (either way) keeps its tangential and rolling springs:
+    the segment that gives it up hands them to the one that takes it, unless that one has
+    a contact of its own with the particle (a concave corner). ``seg_load[s]`` accumulates
     the force of the particles on the segment (N, slab) and its moment about the segment
     midpoint (N m), summed in particle order (so the sums do not depend on which cells the
     particles are binned in).
@@ -519,7 +522,8 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
         # the successor's direction, for the end-of-segment rule (zero when there is none)
         nex = 0.0
         ney = 0.0
-        if seg_i[s, S_SUCC] != 0:
+        succ = seg_i[s, S_SUCC] != 0
+        if succ:
             nex = segw[s + 1, SW_BX] - bx
             ney = segw[s + 1, SW_BY] - by
         mx = 0.5 * (ax + bx)
@@ -543,11 +547,27 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
                     ddy = qy - py
                     d0 = math.sqrt(ddx * ddx + ddy * ddy)
                     delta = ri + half - d0
-                    if (delta <= 0.0 or d0 <= 0.0 or (u <= 0.0 and pred != 0)
-                            or (u >= 1.0 and (px - bx) * nex + (py - by) * ney > 0.0)):
+                    # past this end, onto the successor's face: the successor's contact
+                    onward = (px - bx) * nex + (py - by) * ney
+                    to_next = u >= 1.0 and onward > 0.0
+                    if delta <= 0.0 or d0 <= 0.0 or (u <= 0.0 and pred != 0) or to_next:
+                        if to_next and th_t[s + 1, i] == 0.0 and th_r[s + 1, i] == 0.0:
+                            # the contact slides on to the successor: its springs go with it
+                            th_t[s + 1, i] = th_t[s, i]
+                            th_r[s + 1, i] = th_r[s, i]
                         th_t[s, i] = 0.0
                         th_r[s, i] = 0.0
                         continue
+                    ht0 = th_t[s, i]
+                    hr0 = th_r[s, i]
+                    if (ht0 == 0.0 and hr0 == 0.0 and succ and onward <= 0.0
+                            and (th_t[s + 1, i] != 0.0 or th_r[s + 1, i] != 0.0)):
+                        # a contact coming back from the successor (which leaves it here,
+                        # its u <= 0 rule): take its springs
+                        ht0 = th_t[s + 1, i]
+                        hr0 = th_r[s + 1, i]
+                        th_t[s + 1, i] = 0.0
+                        th_r[s + 1, i] = 0.0
                     if Q[i, AWAKE] == 0:
                         Q[i, AWAKE] = 1
                         Q[i, QUIET] = 0
@@ -574,7 +594,7 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
                     mi = P[i, M]
                     iroll = 1.4 * mi * ri * ri
                     fn, ft, mr, ht, hr = hertz_mindlin(
-                        delta, vn, vt, wi - w_t, vn, vt, wi - w_t, dt, th_t[s, i], th_r[s, i],
+                        delta, vn, vt, wi - w_t, vn, vt, wi - w_t, dt, ht0, hr0,
                         e_s, g_s, ri, mi, iroll, mu, mur, al, eta,
                     )
                     th_t[s, i] = ht

@@ -435,3 +435,37 @@ def test_bad_input():
     b = sim3(p, pos, [0.008], tools=[tool])
     with pytest.raises(ValueError, match="poses"):
         b.advance(1e-3, poses=[[np.nan, 0, 0]], velocities=[[0, 0, 0]])
+
+
+@pytest.mark.parametrize("widths", [(0.15, 0.15), (0.04, 0.15), (0.15, 0.04)])
+@pytest.mark.parametrize("v_mps", [-0.1, 0.1])
+def test_a_contact_keeps_its_springs_across_a_plate_vertex(widths, v_mps):
+    """The plane kernel's test (tests/test_soil_tool.py) on plates: a sphere lying on two
+    collinear plates at z = 10 mm (within both half-widths: equal, widening, narrowing),
+    which move along themselves at 0.1 m/s, lags them by 2.8 mm in 0.3 s, across the
+    vertex either way. It must move and load them as one 150 mm plate does: the contact's
+    springs pass from plate to plate with it. Before session 10 they restarted from zero
+    (0.0097 N on the load, 0.2 mm on the position). Tolerance: round-off, 1e-9 N, 1e-9 m."""
+    p = soil.get_params("paper_table3")
+    r = p.radius_m
+    runs = []
+    for pts, w in (([[0.2, 0.2], [0.3, 0.2], [0.4, 0.2]], list(widths)),
+                   ([[0.2, 0.2], [0.4, 0.2]], [0.15])):
+        tool = soil.Tool(points_local_m=pts, width_m=w)
+        y = 0.2 + r + 0.5 * tool.thickness_m - 2e-5
+        s = sim3(p, [[0.3 + 0.0015 * np.sign(v_mps), y, 0.01]], [r], tools=[tool], dt_s=2e-5)
+        pose = np.zeros((1, 3))
+        vel = np.zeros((1, 3))
+        for _ in range(50):  # settle onto the plates at rest
+            s.advance(1e-3, poses=pose, velocities=vel)
+        vel[0, 0] = v_mps
+        rows = []
+        for _ in range(300):
+            load = s.advance(1e-3, poses=pose, velocities=vel)[0]
+            pose[0, 0] += v_mps * 1e-3
+            rows.append(np.r_[load, s.X[0] - pose[0, 0] * np.array([1.0, 0.0, 0.0])])
+        runs.append(np.array(rows))
+    a, b = runs
+    assert a[:, 4].min() < 0.2995 and a[:, 4].max() > 0.3005  # across the vertex
+    assert np.abs(b[:, 0]).max() > 0.01  # a real tangential load (N)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)

@@ -191,3 +191,50 @@ def test_a_concave_corner_pushes_with_both_faces():
     f_sum = _one_step_force(wall, xy, p) + _one_step_force(floor, xy, p)
     assert f[0] < -1.0 and f[1] < -1.0  # pushed to +x and +y: the tool takes (-, -)
     np.testing.assert_allclose(f, f_sum, rtol=1e-9, atol=1e-12)
+
+
+def _slide_across(tool_cls_args, xy, v_mps, params, chunks=300, chunk_s=1e-3):
+    """A particle resting under gravity on a horizontal tool that then moves along x at
+    ``v_mps`` for ``chunks`` calls of ``chunk_s``: per call the force on the tool (N) and the
+    particle's x, y, vx, vy, omega."""
+    from soil.bed import Bed
+
+    tool = soil.Tool(**tool_cls_args)
+    b = Bed.from_particles(params, np.array([xy]), np.array([params.radius_m]), 1.0, 0.5)
+    sim = soil.SoilSim(b, tools=[tool], walls=(), sleep=False, dt_s=2e-5, threads=1)
+    pose = np.zeros((1, 3))
+    vel = np.zeros((1, 3))
+    for _ in range(50):  # settle onto the tool at rest
+        sim.advance(chunk_s, poses=pose, velocities=vel)
+    vel[0, 0] = v_mps
+    rows = []
+    for _ in range(chunks):
+        f = sim.advance(chunk_s, poses=pose, velocities=vel).total_force_N[0]
+        pose[0, 0] += v_mps * chunk_s
+        rows.append(np.r_[f, sim.positions_m[0], sim.velocities_m_s[0], sim.omega_rad_s[0]])
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("v_mps", [-0.1, 0.1])
+def test_a_contact_keeps_its_springs_across_a_vertex(v_mps):
+    """A particle lying on a tool made of two collinear segments, which moves along itself
+    at 0.1 m/s, lags it by 2.8 mm in 0.3 s (it rolls and slides), across the vertex:
+    forwards (onto the successor) or backwards (back onto the predecessor). It must move
+    and load the tool as on one long segment, since the face is the same: the contact's
+    tangential and rolling springs pass from one segment to the other with it. Before
+    session 10 they restarted from zero at the vertex (0.09 N on a 0.18 N tangential
+    force, 0.2 mm on the position). Tolerance: round-off, 1e-9 N and 1e-9 m (the same
+    law, on a differently cut face)."""
+    p = soil.get_params("paper_table3")
+    r = p.radius_m
+    two = dict(points_local_m=[[0.2, 0.2], [0.3, 0.2], [0.4, 0.2]], width_m=[0.15, 0.15])
+    one = dict(points_local_m=[[0.2, 0.2], [0.4, 0.2]], width_m=[0.15])
+    y = 0.2 + r + 0.5 * soil.Tool(**one).thickness_m - 2e-5
+    # 1.5 mm before the vertex: the particle lags the tool, so it moves along it against v
+    x0 = 0.3 + 0.0015 * np.sign(v_mps)
+    a = _slide_across(two, (x0, y), v_mps, p)
+    b = _slide_across(one, (x0, y), v_mps, p)
+    rel = a[:, 2] - v_mps * 1e-3 * np.arange(1, len(a) + 1)  # x along the tool
+    assert min(rel) < 0.2995 and max(rel) > 0.3005  # it did cross the vertex, in contact
+    assert np.abs(b[:, 0]).max() > 0.1  # a real tangential load (N)
+    np.testing.assert_allclose(a[:, :4], b[:, :4], rtol=0, atol=1e-9)
