@@ -47,10 +47,14 @@ EVAL_SEED0 = 1_000_000
 
 
 def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> dict[str, Any]:
-    """One episode; returns its summary (and per-step traces when ``record``)."""
+    """One episode; returns its summary (and per-step traces when ``record``).
+
+    ``terms`` holds the return split by reward term: the sum over the episode of each
+    ``info["reward_<name>"]``, keyed by ``<name>`` (they add up to ``return``)."""
     policy.reset(seed)
     obs, info = env.reset(seed=seed)
     total = 0.0
+    terms: dict[str, float] = {}
     torque, bending, depth, steps = [], [], [], 0
     trace: dict[str, list] = {k: [] for k in ("t", "forward", "shaft", "torque", "bending")}
     terminated = truncated = False
@@ -58,6 +62,9 @@ def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> d
         obs, r, terminated, truncated, info = env.step(policy(obs, env))
         total += r
         steps += 1
+        for k, v in info.items():
+            if k.startswith("reward_"):
+                terms[k[len("reward_"):]] = terms.get(k[len("reward_"):], 0.0) + float(v)
         torque.append((info["shaft_torque_Nm"], info["shaft_torque_peak_Nm"]))
         bending.append((info["bending_moment_Nm"], info["bending_moment_peak_Nm"]))
         if info["depth_mm"] > 0:
@@ -81,6 +88,7 @@ def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> d
         "bending_peak_Nm": float(m[:, 1].max()),
         "depth_mm": float(np.mean(depth)) if depth else 0.0,
         "pitch_mm": float(info["pitch_mm"]),
+        "terms": terms,
     }
     if record:
         out["trace"] = trace
@@ -114,7 +122,8 @@ def _t95(n: int) -> float:
 
 
 def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
-    """Mean and 95 % interval of the return, means of the other figures."""
+    """Mean and 95 % interval of the return, means of the other figures and of the return's
+    terms (``return_terms``, by reward term name, when the episodes carry them)."""
     r = np.array([e["return"] for e in episodes])
     half = _t95(len(r)) * r.std(ddof=1) / math.sqrt(len(r)) if len(r) > 1 else float("nan")
     keys = (
@@ -134,6 +143,11 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     }
     for k in keys:
         out[k] = float(np.mean([e[k] for e in episodes]))
+    if all("terms" in e for e in episodes):
+        names = sorted({n for e in episodes for n in e["terms"]})
+        out["return_terms"] = {
+            n: float(np.mean([e["terms"].get(n, 0.0) for e in episodes])) for n in names
+        }
     return out
 
 
@@ -176,6 +190,15 @@ def format_table(results: dict[str, dict[str, Any]]) -> str:
             f"{s['bending_peak_Nm']:7.1f} {s['time_s']:7.1f} {s['depth_mm']:6.1f} "
             f"{s['pitch_mm']:6.1f}"
         )
+    names = sorted({n for s in results.values() for n in s.get("return_terms", {})})
+    if names:
+        head = f"{'mean return by reward term':42s} " + " ".join(f"{n:>9s}" for n in names)
+        lines += ["", head, "-" * len(head)]
+        for name, s in sorted(results.items(), key=lambda kv: -kv[1]["return_mean"]):
+            rt = s.get("return_terms", {})
+            lines.append(
+                f"{name[:42]:42s} " + " ".join(f"{rt.get(n, float('nan')):9.2f}" for n in names)
+            )
     return "\n".join(lines)
 
 

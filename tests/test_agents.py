@@ -74,6 +74,14 @@ def test_baselines_and_evaluation_structure() -> None:
         assert s["episodes"] == 3 and s["finished"] == 3
     # Same seeds for everyone: a constant policy on the regression backend is deterministic.
     assert res[pols[0].name]["return_ci95"][0] == pytest.approx(res[pols[0].name]["return_mean"])
+    # The return split by reward term: the env's five terms, adding up to the return (sums of
+    # the same floats in another order: 1e-9 relative).
+    for name, s in res.items():
+        terms = s["return_terms"]
+        assert sorted(terms) == ["bending", "progress", "time", "torque", "untilled"], name
+        assert sum(terms.values()) == pytest.approx(s["return_mean"], rel=1e-9, abs=1e-9)
+    assert res[pols[0].name]["return_terms"]["progress"] > 0.0
+    assert res[pols[0].name]["return_terms"]["time"] < 0.0
 
 
 def test_load_feedback_slows_down_under_torque() -> None:
