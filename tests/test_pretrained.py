@@ -44,5 +44,10 @@ def test_pretrained_policy_acts_in_the_default_env_through_vecnormalize() -> Non
 def test_pretrained_provenance_is_recorded() -> None:
     cfg = json.loads((PRE / "config.json").read_text())
     assert cfg["env_kwargs"]["backend"] == "dem"
-    assert cfg["seed"] == 0 and cfg["timesteps"] > 0
+    assert cfg["timesteps"] > 0
     assert "train.py" in cfg["command"]
+    # the recipe the READMEs give is the one the committed run used
+    recipe = f"--timesteps {cfg['timesteps']} --n-envs {cfg['n_envs']} --seed {cfg['seed']} "
+    for readme in (PRE / "README.md", PRE.parent.parent / "README.md"):
+        text = " ".join(readme.read_text().replace("\\\n", " ").split())
+        assert recipe in text, readme
