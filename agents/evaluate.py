@@ -64,7 +64,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> d
         steps += 1
         for k, v in info.items():
             if k.startswith("reward_"):
-                terms[k[len("reward_"):]] = terms.get(k[len("reward_"):], 0.0) + float(v)
+                name = k.removeprefix("reward_")
+                terms[name] = terms.get(name, 0.0) + float(v)
         torque.append((info["shaft_torque_Nm"], info["shaft_torque_peak_Nm"]))
         bending.append((info["bending_moment_Nm"], info["bending_moment_peak_Nm"]))
         if info["depth_mm"] > 0:

@@ -193,13 +193,14 @@ def test_a_concave_corner_pushes_with_both_faces():
     np.testing.assert_allclose(f, f_sum, rtol=1e-9, atol=1e-12)
 
 
-def _slide_across(tool_cls_args, xy, v_mps, params, chunks=300, chunk_s=1e-3):
-    """A particle resting under gravity on a horizontal tool that then moves along x at
+def _slide_across(tool_kwargs, xy, v_mps, params, chunks=300, chunk_s=1e-3):
+    """A particle resting under gravity on a horizontal tool (``soil.Tool(**tool_kwargs)``)
+    that then moves along x at
     ``v_mps`` for ``chunks`` calls of ``chunk_s``: per call the force on the tool (N) and the
     particle's x, y, vx, vy, omega."""
     from soil.bed import Bed
 
-    tool = soil.Tool(**tool_cls_args)
+    tool = soil.Tool(**tool_kwargs)
     b = Bed.from_particles(params, np.array([xy]), np.array([params.radius_m]), 1.0, 0.5)
     sim = soil.SoilSim(b, tools=[tool], walls=(), sleep=False, dt_s=2e-5, threads=1)
     pose = np.zeros((1, 3))
