@@ -195,9 +195,8 @@ def test_a_concave_corner_pushes_with_both_faces():
 
 def _slide_across(tool_kwargs, xy, v_mps, params, chunks=300, chunk_s=1e-3):
     """A particle resting under gravity on a horizontal tool (``soil.Tool(**tool_kwargs)``)
-    that then moves along x at
-    ``v_mps`` for ``chunks`` calls of ``chunk_s``: per call the force on the tool (N) and the
-    particle's x, y, vx, vy, omega."""
+    that then moves along x at ``v_mps`` for ``chunks`` calls of ``chunk_s``: per call the
+    force on the tool (N) and the particle's x, y, vx, vy, omega."""
     from soil.bed import Bed
 
     tool = soil.Tool(**tool_kwargs)
