@@ -1208,7 +1208,7 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             "furrow\"). Its strength is four times the direct shear's "
             "(SideRestraint.support_factor), the factor at which the plane furrow equals "
             "that of a 3-D strip of the same soil along the same knife path (121.1 mm over four "
-            "beds at the optimum, 118.1 mm over two at 0.3 m/s, 140 r/min, 113.8 mm over two "
+            "beds at the optimum, 118.0 mm over four at 0.3 m/s, 140 r/min, 114.5 mm over four "
             "at 0.2 m/s, 90 r/min; python -m shovel_env.strip3d; docs/soil.md \"The springs "
             "across a vertex (session 10)\"), a calibration against our own 3-D model, not "
             "the field. The 3-D "

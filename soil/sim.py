@@ -63,9 +63,9 @@ FLOOR_BOND_RADII = 2.5
 #: point (0.3 m/s, 140 r/min) 3-D 118.8 / 118.4 mm, plane 117.0 mm at x4; at the slow one
 #: (0.2 m/s, 90 r/min) 3-D 113.3 / 119.5 mm, plane 117.7 mm at x4. Session 10, a contact
 #: keeping its springs across a vertex: 3-D 121.1 +- 2.7 mm (beds 0-3), plane 145.4 / 123.1
-#: mm at x1 / x4 (30 beds); fast point 3-D 119.2 / 117.0, plane 118.2 mm at x4; slow point
-#: 3-D 111.7 / 115.9, plane 117.2 mm at x4. A calibration against our own 3-D model, not
-#: against field data.
+#: mm at x1 / x4 (30 beds); fast point 3-D 118.0 +- 1.0 (beds 0-3), plane 118.2 mm at x4;
+#: slow point 3-D 114.5 +- 2.0, plane 117.2 mm at x4. A calibration against our own 3-D
+#: model, not against field data.
 SIDE_SUPPORT_FACTOR = 4.0
 
 
