@@ -364,6 +364,14 @@ def _apply_contact(F, T, i, j, fn, nx, ny, nz, ftx, fty, ftz, mx, my, mz, ai, aj
 
 
 @njit_serial
+def _earlier_takes(apz, earlier_hw, own_hw):
+    """Start rule of a plate (half-width ``own_hw``) whose predecessor has half-width
+    ``earlier_hw``: a particle at |z| = ``apz`` beyond the plate's start is the earlier
+    plate's contact, where that plate spans its z or is the wider one beyond this one."""
+    return apz <= earlier_hw or (earlier_hw > own_hw and apz > own_hw)
+
+
+@njit_serial
 def _unused(h):
     """True where a contact history row (6 springs) is all zero: no contact last step."""
     for c in range(6):
@@ -631,7 +639,7 @@ def _forces(X, V, W, F, T, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, wh, t
                                         or (next_hw > hw and apz > hw)))
                         if (delta <= 0.0 or d0 <= 0.0 or to_next
                                 or (u <= 0.0 and prev_hw >= 0.0
-                                    and (apz <= prev_hw or (prev_hw > hw and apz > hw)))):
+                                    and _earlier_takes(apz, prev_hw, hw))):
                             if to_next and _unused(th[s + 1, i]):
                                 # the contact slides on to the next plate: its springs go
                                 # with it
@@ -642,7 +650,7 @@ def _forces(X, V, W, F, T, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, wh, t
                             continue
                         if (next_hw >= 0.0 and onward <= 0.0 and _unused(hh)
                                 and not _unused(th[s + 1, i])
-                                and (apz <= hw or (hw > next_hw and apz > next_hw))):
+                                and _earlier_takes(apz, hw, next_hw)):
                             # a contact coming back from the next plate, which leaves it to
                             # this one (its start rule above, with this plate as the
                             # earlier one): take its springs
