@@ -15,6 +15,19 @@ direct-shear
 ucs
     A bonded 2:1 sample (0.12 x 0.24 m) on the floor, sides free, compressed by a top platen
     moving down at ``UCS_SPEED_M_S``; peak axial stress and the axial strain at the peak.
+biaxial
+    Plane-strain compression of the UCS sample under a confining stress, the low-stress
+    strength test: two side walls are servo-controlled to the confining stress
+    ``sigma_3`` (10, 20, 40, 80 kPa by default, the order of the stresses in front of the
+    knife, or ``--confining-stress-kPa``) on the sample's current height; the top platen
+    is first servo-controlled to ``sigma_3`` too (consolidation, ``CONSOLIDATE_S``), then
+    moves down at ``UCS_SPEED_M_S`` to ``--max-strain`` (default 0.3). The walls are
+    frictionless (soil-steel friction and rolling friction 0 for this test only),
+    standing for a membrane, a common convention of DEM biaxial tests. The peak axial
+    stress ``sigma_1`` at each confinement is fitted by least squares to Mohr-Coulomb,
+    ``sigma_1 = K_p sigma_3 + 2 c sqrt(K_p)`` with ``K_p = (1 + sin phi) / (1 - sin phi)``.
+    Unlike the direct shear it fails the compliant Table 3 set at field stresses; its c
+    and phi are not those of a shear box (docs/soil.md, "The biaxial test (session 11)").
 repose
     An unbonded column (0.15 x 0.3 m) released on the floor; after settling, the angle of
     the two flanks from a straight-line fit of the surface between 15 % and 75 % of the heap
@@ -31,6 +44,7 @@ restitution
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -53,6 +67,10 @@ STEP_S = 0.001
 NORMAL_STRESSES_KPA = (100.0, 200.0, 300.0, 400.0)
 UCS_W_M, UCS_H_M = 0.12, 0.24
 UCS_SPEED_M_S = 0.02
+CONFINING_STRESSES_KPA = (10.0, 20.0, 40.0, 80.0)
+BIAXIAL_MAX_STRAIN = 0.3
+#: Axial stress smoothing window of the biaxial test (steps of STEP_S): contact rattle.
+BIAXIAL_SMOOTH = 25
 REPOSE_W_M, REPOSE_H_M = 0.15, 0.3
 WALL_T_M = 0.004
 
@@ -189,6 +207,156 @@ def ucs(params: SoilParams, seed: int = 0, w: float = UCS_W_M, h: float = UCS_H_
     }
 
 
+def biaxial_once(params: SoilParams, sigma3_kpa: float, seed: int = 0, w: float = UCS_W_M,
+                 h: float = UCS_H_M, max_strain: float = BIAXIAL_MAX_STRAIN) -> dict:
+    """One biaxial (plane-strain) compression at confining stress ``sigma3_kpa``: the peak
+    axial stress (kPa, smoothed over BIAXIAL_SMOOTH steps), the axial strain there, the
+    mean confining stress the side walls held during the compression (kPa), and whether
+    the stress had passed its peak before ``max_strain`` (``peak_reached``)."""
+    bed = build_bed(params, length_m=w, depth_m=h, seed=seed)
+    # frictionless walls (a membrane); the sample itself is the set's, deposited as usual
+    bed = dataclasses.replace(bed, params=bed.params.replace(friction_steel=0.0,
+                                                             rolling_steel=0.0))
+    slab = params.slab_thickness_m
+    half = 0.5 * WALL_T_M
+    tools = [_wall(0.0, -h - 0.01, 0.0, 0.3, slab),  # left side (body origin at x)
+             _wall(0.0, -h - 0.01, 0.0, 0.3, slab),  # right side
+             _wall(-0.1, 0.0, w + 0.1, 0.0, slab)]   # platen (body origin at its line)
+    sim = SoilSim(bed, tools=tools, walls=("floor",), sleep=False)
+    xl, xr = -half, w + half
+    y_pl = _top_of(sim) + half
+    s3 = sigma3_kpa * 1e3
+    n_cons = int(round(CONSOLIDATE_S / STEP_S))
+    fl = fr = fy = 0.0
+    h0 = math.nan
+    n_shear = 0
+    curve = []
+
+    def servo(target: float, force: float) -> float:
+        return float(np.clip(SERVO_GAIN_M_S * (target - force) / target, -0.2, 0.2))
+
+    k = 0
+    while True:
+        height = y_pl - half + h
+        width = xr - xl - 2.0 * half
+        side = s3 * height * slab
+        vl, vr = servo(side, fl), -servo(side, fr)
+        if k < n_cons:
+            vy = -servo(s3 * width * slab, fy)
+        else:
+            if k == n_cons:
+                h0 = height
+                n_shear = int(round(max_strain * h0 / UCS_SPEED_M_S / STEP_S))
+            vy = -UCS_SPEED_M_S
+        loads = sim.advance(STEP_S, np.array([[xl, 0.0, 0.0], [xr, 0.0, 0.0], [0.0, y_pl, 0.0]]),
+                            np.array([[vl, 0.0, 0.0], [vr, 0.0, 0.0], [0.0, vy, 0.0]]))
+        xl += vl * STEP_S
+        xr += vr * STEP_S
+        y_pl += vy * STEP_S
+        fl = -float(loads.total_force_N[0, 0])
+        fr = float(loads.total_force_N[1, 0])
+        fy = float(loads.total_force_N[2, 1])
+        k += 1
+        if k > n_cons:
+            height = y_pl - half + h
+            width = xr - xl - 2.0 * half
+            curve.append(((h0 - height) / h0, fy / (width * slab) / 1e3,
+                          0.5 * (fl + fr) / (height * slab) / 1e3))
+            if len(curve) % 500 == 0:
+                _log(f"[biaxial] sigma_3 {sigma3_kpa:.0f} kPa: strain {curve[-1][0]:.3f} "
+                     f"sigma_1 {curve[-1][1]:.1f} kPa")
+            if len(curve) >= n_shear:
+                break
+    c = np.array(curve)
+    m = BIAXIAL_SMOOTH
+    s1 = np.convolve(c[:, 1], np.ones(m) / m, mode="valid")  # s1[j]: steps j .. j+m-1
+    j = int(np.argmax(s1))
+    first = first_peak_index(s1)
+    return {
+        "confining_stress_kPa": float(c[:, 2].mean()),
+        "peak_axial_stress_kPa": float(s1[j]),
+        "strain_at_peak": float(c[j + m // 2, 0]),
+        # the peak is a peak only if the stress fell after it by more than the rattle
+        "peak_reached": bool(s1[j:].min() < 0.98 * s1[j]),
+        "first_peak_axial_stress_kPa": float(s1[first]),
+        "strain_at_first_peak": float(c[first + m // 2, 0]),
+        "bonds_broken": sim.bonds_broken_tension + sim.bonds_broken_shear,
+        "n_bonds": sim.n_bonds,
+    }
+
+
+#: A biaxial sample has failed once its axial stress falls this far below its running
+#: maximum (a brittle bonded sample drops by a third or more when its bonds go).
+FIRST_PEAK_DROP = 0.9
+
+
+def first_peak_index(stress: np.ndarray) -> int:
+    """Index of the first peak of a stress curve: the running maximum at the first point
+    where the stress has fallen below FIRST_PEAK_DROP of it (the bond failure of a
+    brittle sample, before friction carries the stress up again); the overall maximum
+    where it never falls that far."""
+    run = np.maximum.accumulate(stress)
+    fell = np.flatnonzero(stress < FIRST_PEAK_DROP * run)
+    if fell.size == 0:
+        return int(np.argmax(stress))
+    return int(np.argmax(stress[: fell[0]]))
+
+
+def mohr_coulomb_from_peaks(sigma3_kpa, sigma1_kpa) -> tuple[float, float]:
+    """Cohesion (kPa) and friction angle (deg) of the least-squares line through peak
+    ``(sigma_3, sigma_1)`` pairs of a compression test: ``sigma_1 = K_p sigma_3 +
+    2 c sqrt(K_p)``, ``sin phi = (K_p - 1) / (K_p + 1)``. NaN where the slope is not
+    positive."""
+    kp, b = np.polyfit(np.asarray(sigma3_kpa, float), np.asarray(sigma1_kpa, float), 1)
+    if not kp > 0:
+        return math.nan, math.nan
+    return float(b / (2.0 * math.sqrt(kp))), float(math.degrees(math.asin((kp - 1) / (kp + 1))))
+
+
+def biaxial(params: SoilParams, seeds=(0,), stresses=CONFINING_STRESSES_KPA,
+            **kw) -> dict:
+    """Biaxial compression at several confining stresses, samples of ``seeds`` averaged
+    per stress; Mohr-Coulomb fit of the mean peaks (kPa, degrees)."""
+    s3, s1, strain, reached, f1, fstrain = [], [], [], [], [], []
+    for s in stresses:
+        vals = []
+        for seed in seeds:
+            t0 = time.perf_counter()
+            r = biaxial_once(params, s, seed=seed, **kw)
+            _log(f"[biaxial] sigma_3 {s:.0f} kPa seed {seed}: held "
+                 f"{r['confining_stress_kPa']:.1f}, peak sigma_1 "
+                 f"{r['peak_axial_stress_kPa']:.1f} kPa at strain {r['strain_at_peak']:.3f} "
+                 f"({time.perf_counter() - t0:.1f} s)")
+            vals.append(r)
+        s3.append(float(np.mean([v["confining_stress_kPa"] for v in vals])))
+        s1.append(float(np.mean([v["peak_axial_stress_kPa"] for v in vals])))
+        strain.append(float(np.mean([v["strain_at_peak"] for v in vals])))
+        reached.append(int(sum(v["peak_reached"] for v in vals)))
+        f1.append(float(np.mean([v["first_peak_axial_stress_kPa"] for v in vals])))
+        fstrain.append(float(np.mean([v["strain_at_first_peak"] for v in vals])))
+    c, phi = mohr_coulomb_from_peaks(s3, s1)
+    c1, phi1 = mohr_coulomb_from_peaks(s3, f1)
+    return {
+        "test": "biaxial",
+        "params": params.name,
+        "cohesion_kPa": c,
+        "friction_angle_deg": phi,
+        "confining_stress_kPa": s3,
+        "peak_axial_stress_kPa": s1,
+        "strain_at_peak": strain,
+        "samples_past_peak": reached,
+        "first_peak_cohesion_kPa": c1,
+        "first_peak_friction_angle_deg": phi1,
+        "first_peak_axial_stress_kPa": f1,
+        "strain_at_first_peak": fstrain,
+        "target_confining_stress_kPa": list(stresses),
+        "seeds": list(seeds),
+        "wall_friction": 0.0,
+        "paper_cohesion_kPa": 24.41,
+        "paper_friction_angle_deg": 31.62,
+    }
+
+
 def repose(params: SoilParams, seed: int = 0, w: float = REPOSE_W_M, h: float = REPOSE_H_M,
            settle_s: float = 1.5) -> dict:
     """Angle of repose (degrees) of an unbonded column collapsing on the floor."""
@@ -301,7 +469,7 @@ def number_items(items: list[str] | None, flag: str, key: str) -> dict[str, floa
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m soil.calibrate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("test", choices=["direct-shear", "ucs", "repose", "restitution"])
+    ap.add_argument("test", choices=["direct-shear", "ucs", "biaxial", "repose", "restitution"])
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     ap.add_argument("--params", default="sandy_clay_loam", choices=param_set_names())
     ap.add_argument("--seeds", type=int, default=6, help="samples averaged (seeds 0..n-1)")
@@ -315,9 +483,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--normal-stress-kPa", type=float, nargs="+", default=None, metavar="S",
                     help="direct-shear: the normal stresses (kPa, at least two different, "
                          "each in (0, 1000]; default 100 200 300 400 as in the paper)")
+    ap.add_argument("--confining-stress-kPa", type=float, nargs="+", default=None,
+                    metavar="S",
+                    help="biaxial: the confining stresses (kPa, at least two different, "
+                         "each in (0, 1000]; default 10 20 40 80)")
     ap.add_argument("--max-strain", type=float, default=None,
-                    help="ucs: axial strain at which the test stops (0 < s <= 0.5; default "
-                         "0.08, with --quick 0.01)")
+                    help="ucs, biaxial: axial strain at which the test stops (0 < s <= 0.5; "
+                         "default 0.08 for ucs, 0.3 for biaxial; with --quick 0.01)")
     a = ap.parse_args(argv)
     p = get_params(a.params)
     try:
@@ -336,10 +508,17 @@ def main(argv: list[str] | None = None) -> int:
         if bad or len(set(a.normal_stress_kPa)) < 2:
             ap.error(f"--normal-stress-kPa {a.normal_stress_kPa}: need at least two different "
                      "values, each in (0, 1000] kPa")
+    if a.confining_stress_kPa is not None:
+        if a.test != "biaxial":
+            ap.error(f"--confining-stress-kPa applies to the biaxial test only, not {a.test}")
+        bad = [v for v in a.confining_stress_kPa if not (math.isfinite(v) and 0.0 < v <= 1000.0)]
+        if bad or len(set(a.confining_stress_kPa)) < 2:
+            ap.error(f"--confining-stress-kPa {a.confining_stress_kPa}: need at least two "
+                     "different values, each in (0, 1000] kPa")
     if a.max_strain is None:
-        a.max_strain = 0.01 if a.quick else 0.08
-    elif a.test != "ucs":
-        ap.error(f"--max-strain applies to the ucs test only, not {a.test}")
+        a.max_strain = 0.01 if a.quick else (BIAXIAL_MAX_STRAIN if a.test == "biaxial" else 0.08)
+    elif a.test not in ("ucs", "biaxial"):
+        ap.error(f"--max-strain applies to the ucs and biaxial tests only, not {a.test}")
     if not 0.0 < a.max_strain <= 0.5:
         ap.error(f"--max-strain {a.max_strain!r} must be in (0, 0.5]")
     if a.seeds < 1:
@@ -356,6 +535,13 @@ def main(argv: list[str] | None = None) -> int:
     elif a.test == "ucs":
         out = (ucs(p, w=0.08, h=0.12, max_strain=a.max_strain) if a.quick
                else ucs(p, max_strain=a.max_strain))
+    elif a.test == "biaxial":
+        kw = dict(w=0.08, h=0.12) if a.quick else {}
+        stresses = (20.0, 80.0) if a.quick else CONFINING_STRESSES_KPA
+        if a.confining_stress_kPa is not None:
+            stresses = tuple(a.confining_stress_kPa)
+        out = biaxial(p, seeds=tuple(range(a.seeds)), stresses=stresses,
+                      max_strain=a.max_strain, **kw)
     elif a.test == "restitution":
         if a.dt_s in ("default", "stable"):
             dt = None if a.dt_s == "default" else "stable"

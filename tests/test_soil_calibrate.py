@@ -9,7 +9,7 @@ import sys
 import pytest
 
 import soil
-from soil.calibrate import direct_shear
+from soil.calibrate import direct_shear, first_peak_index, mohr_coulomb_from_peaks
 
 
 def run_cmd(*args):
@@ -86,7 +86,7 @@ def test_param_overrides_and_max_strain_are_checked(capsys):
         assert word in capsys.readouterr().err
     with pytest.raises(SystemExit):  # a strain limit for a test that has none
         main(["repose", "--quick", "--max-strain", "0.05"])
-    assert "--max-strain applies to the ucs test only" in capsys.readouterr().err
+    assert "--max-strain applies to the ucs and biaxial tests only" in capsys.readouterr().err
 
 
 def test_restitution_command_default_and_stable_steps():
@@ -104,6 +104,78 @@ def test_restitution_command_default_and_stable_steps():
             assert abs(row["mean"]) < 0.12
     with pytest.raises(subprocess.CalledProcessError):
         run_cmd("restitution", "--quick", "--dt-s", "fast")
+
+
+def test_mohr_coulomb_fit_of_compression_peaks():
+    """The biaxial fit inverts sigma_1 = K_p sigma_3 + 2 c sqrt(K_p) exactly (analytic
+    peaks of the paper's c and phi, to round-off), and gives NaN for a slope that is not
+    positive."""
+    import math
+
+    import numpy as np
+
+    phi = math.radians(31.62)
+    kp = (1 + math.sin(phi)) / (1 - math.sin(phi))
+    s3 = np.array([10.0, 20.0, 40.0, 80.0])
+    c, f = mohr_coulomb_from_peaks(s3, kp * s3 + 2 * 24.41 * math.sqrt(kp))
+    assert c == pytest.approx(24.41, rel=1e-9) and f == pytest.approx(31.62, rel=1e-9)
+    assert all(math.isnan(x) for x in mohr_coulomb_from_peaks(s3, 100.0 - s3))
+
+
+def test_first_peak_is_the_bond_failure():
+    """A curve that rises, drops by a third (bonds breaking) and rises again higher (by
+    friction) has its first peak at the first maximum; one that never drops by a tenth has
+    it at the overall maximum."""
+    import numpy as np
+
+    brittle = np.array([0.0, 50.0, 100.0, 60.0, 80.0, 120.0, 110.0])
+    assert first_peak_index(brittle) == 2 and int(np.argmax(brittle)) == 5
+    ductile = np.array([0.0, 50.0, 100.0, 95.0, 120.0, 115.0])
+    assert first_peak_index(ductile) == 4
+
+
+def test_biaxial_json_structure_and_servo(capsys):
+    """The quick biaxial test: the JSON keys, the side walls' servo holding the set
+    confining stresses (quick run: 25 %, the same allowance as the shear box's platen), and
+    the flags it refuses."""
+    from soil.calibrate import main
+
+    r = run_cmd("biaxial", "--quick", "--seeds", "1", "--params", "paper_table3",
+                "--confining-stress-kPa", "20", "60")
+    for k in ("cohesion_kPa", "friction_angle_deg", "confining_stress_kPa",
+              "peak_axial_stress_kPa", "strain_at_peak", "first_peak_cohesion_kPa"):
+        assert k in r
+    assert r["target_confining_stress_kPa"] == [20.0, 60.0]
+    assert r["confining_stress_kPa"] == pytest.approx([20.0, 60.0], rel=0.25)
+    # the quick run stops at 1 % strain, before the sample has consolidated fully: only
+    # finite, positive stresses are asked of it (the full test: the next test)
+    assert all(0.0 < s1 < 1e4 for s1 in r["peak_axial_stress_kPa"])
+    assert all(0.0 < e <= 0.01 * (1 + 1e-9) for e in r["strain_at_peak"])
+    for bad in (["--confining-stress-kPa", "20"], ["--confining-stress-kPa", "0", "20"],
+                ["--confining-stress-kPa", "20", "inf"]):
+        with pytest.raises(SystemExit):
+            main(["biaxial", "--quick", *bad])
+        assert "--confining-stress-kPa" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["ucs", "--quick", "--confining-stress-kPa", "20", "40"])
+    assert "biaxial test only" in capsys.readouterr().err
+
+
+def test_biaxial_bonds_carry_the_cohesion():
+    """Table 3 at a 20 kPa confinement (the full sample, one seed): with its bonds the
+    sample peaks at over 100 kPa (six seeds give 133 kPa, docs/soil.md "The biaxial test
+    (session 11)"); with bonds a hundred times weaker it is a frictional heap whose peak
+    lies below half of that. A margin of two: the test checks that the bonds, not the
+    walls, carry the strength."""
+    from soil.calibrate import biaxial_once
+
+    p = soil.get_params("paper_table3")
+    bonded = biaxial_once(p, 20.0, max_strain=0.3)
+    weak = biaxial_once(p.replace(bond_sigma_Pa=p.bond_sigma_Pa / 100,
+                                  bond_tau_Pa=p.bond_tau_Pa / 100), 20.0, max_strain=0.3)
+    assert bonded["peak_axial_stress_kPa"] > 100.0
+    assert weak["peak_axial_stress_kPa"] < 0.5 * bonded["peak_axial_stress_kPa"]
+    assert bonded["confining_stress_kPa"] == pytest.approx(20.0, rel=0.1)
 
 
 @pytest.mark.slow
