@@ -140,20 +140,34 @@ def direct_shear_once(params: SoilParams, sigma_kpa: float, seed: int = 0,
     }
 
 
-def direct_shear(params: SoilParams, seeds=(0,), stresses=NORMAL_STRESSES_KPA, **kw) -> dict:
-    """Direct shear at several normal stresses; Mohr-Coulomb fit (kPa, degrees)."""
-    sig, tau = [], []
+def _samples(once, params: SoilParams, stresses, seeds, describe, **kw) -> list[list[dict]]:
+    """Run ``once(params, stress, seed=seed, **kw)`` for every stress and seed, logging
+    each run with ``describe(stress, seed, result)``; the results grouped by stress."""
+    out = []
     for s in stresses:
         vals = []
         for seed in seeds:
             t0 = time.perf_counter()
-            r = direct_shear_once(params, s, seed=seed, **kw)
-            _log(f"[direct-shear] sigma {s:.0f} kPa seed {seed}: measured sigma "
-                 f"{r['normal_stress_kPa']:.1f}, peak tau {r['peak_shear_kPa']:.1f} kPa "
-                 f"({time.perf_counter() - t0:.1f} s)")
+            r = once(params, s, seed=seed, **kw)
+            _log(f"{describe(s, seed, r)} ({time.perf_counter() - t0:.1f} s)")
             vals.append(r)
-        sig.append(float(np.mean([v["normal_stress_kPa"] for v in vals])))
-        tau.append(float(np.mean([v["peak_shear_kPa"] for v in vals])))
+        out.append(vals)
+    return out
+
+
+def _mean(groups: list[list[dict]], key: str) -> list[float]:
+    """Per stress, the mean of ``key`` over the samples."""
+    return [float(np.mean([v[key] for v in vals])) for vals in groups]
+
+
+def direct_shear(params: SoilParams, seeds=(0,), stresses=NORMAL_STRESSES_KPA, **kw) -> dict:
+    """Direct shear at several normal stresses; Mohr-Coulomb fit (kPa, degrees)."""
+    groups = _samples(
+        direct_shear_once, params, stresses, seeds,
+        lambda s, seed, r: (f"[direct-shear] sigma {s:.0f} kPa seed {seed}: measured sigma "
+                            f"{r['normal_stress_kPa']:.1f}, peak tau "
+                            f"{r['peak_shear_kPa']:.1f} kPa"), **kw)
+    sig, tau = _mean(groups, "normal_stress_kPa"), _mean(groups, "peak_shear_kPa")
     slope, icpt = np.polyfit(sig, tau, 1)
     return {
         "test": "direct-shear",
@@ -317,23 +331,16 @@ def biaxial(params: SoilParams, seeds=(0,), stresses=CONFINING_STRESSES_KPA,
             **kw) -> dict:
     """Biaxial compression at several confining stresses, samples of ``seeds`` averaged
     per stress; Mohr-Coulomb fit of the mean peaks (kPa, degrees)."""
-    s3, s1, strain, reached, f1, fstrain = [], [], [], [], [], []
-    for s in stresses:
-        vals = []
-        for seed in seeds:
-            t0 = time.perf_counter()
-            r = biaxial_once(params, s, seed=seed, **kw)
-            _log(f"[biaxial] sigma_3 {s:.0f} kPa seed {seed}: held "
-                 f"{r['confining_stress_kPa']:.1f}, peak sigma_1 "
-                 f"{r['peak_axial_stress_kPa']:.1f} kPa at strain {r['strain_at_peak']:.3f} "
-                 f"({time.perf_counter() - t0:.1f} s)")
-            vals.append(r)
-        s3.append(float(np.mean([v["confining_stress_kPa"] for v in vals])))
-        s1.append(float(np.mean([v["peak_axial_stress_kPa"] for v in vals])))
-        strain.append(float(np.mean([v["strain_at_peak"] for v in vals])))
-        reached.append(int(sum(v["peak_reached"] for v in vals)))
-        f1.append(float(np.mean([v["first_peak_axial_stress_kPa"] for v in vals])))
-        fstrain.append(float(np.mean([v["strain_at_first_peak"] for v in vals])))
+    groups = _samples(
+        biaxial_once, params, stresses, seeds,
+        lambda s, seed, r: (f"[biaxial] sigma_3 {s:.0f} kPa seed {seed}: held "
+                            f"{r['confining_stress_kPa']:.1f}, peak sigma_1 "
+                            f"{r['peak_axial_stress_kPa']:.1f} kPa at strain "
+                            f"{r['strain_at_peak']:.3f}"), **kw)
+    s3, s1 = _mean(groups, "confining_stress_kPa"), _mean(groups, "peak_axial_stress_kPa")
+    strain, f1 = _mean(groups, "strain_at_peak"), _mean(groups, "first_peak_axial_stress_kPa")
+    fstrain = _mean(groups, "strain_at_first_peak")
+    reached = [int(sum(v["peak_reached"] for v in vals)) for vals in groups]
     c, phi = mohr_coulomb_from_peaks(s3, s1)
     c1, phi1 = mohr_coulomb_from_peaks(s3, f1)
     return {
