@@ -508,20 +508,16 @@ def main(argv: list[str] | None = None) -> int:
             p = p.replace(**over)
         except (TypeError, ValueError) as exc:
             ap.error(f"--param: {exc}")
-    if a.normal_stress_kPa is not None:
-        if a.test != "direct-shear":
-            ap.error(f"--normal-stress-kPa applies to the direct-shear test only, not {a.test}")
-        bad = [v for v in a.normal_stress_kPa if not (math.isfinite(v) and 0.0 < v <= 1000.0)]
-        if bad or len(set(a.normal_stress_kPa)) < 2:
-            ap.error(f"--normal-stress-kPa {a.normal_stress_kPa}: need at least two different "
-                     "values, each in (0, 1000] kPa")
-    if a.confining_stress_kPa is not None:
-        if a.test != "biaxial":
-            ap.error(f"--confining-stress-kPa applies to the biaxial test only, not {a.test}")
-        bad = [v for v in a.confining_stress_kPa if not (math.isfinite(v) and 0.0 < v <= 1000.0)]
-        if bad or len(set(a.confining_stress_kPa)) < 2:
-            ap.error(f"--confining-stress-kPa {a.confining_stress_kPa}: need at least two "
-                     "different values, each in (0, 1000] kPa")
+    for flag, values, test in (("--normal-stress-kPa", a.normal_stress_kPa, "direct-shear"),
+                               ("--confining-stress-kPa", a.confining_stress_kPa, "biaxial")):
+        if values is None:
+            continue
+        if a.test != test:
+            ap.error(f"{flag} applies to the {test} test only, not {a.test}")
+        bad = [v for v in values if not (math.isfinite(v) and 0.0 < v <= 1000.0)]
+        if bad or len(set(values)) < 2:
+            ap.error(f"{flag} {values}: need at least two different values, each in "
+                     "(0, 1000] kPa")
     if a.max_strain is None:
         a.max_strain = 0.01 if a.quick else (BIAXIAL_MAX_STRAIN if a.test == "biaxial" else 0.08)
     elif a.test not in ("ucs", "biaxial"):
