@@ -20,14 +20,17 @@ biaxial
     strength test: two side walls are servo-controlled to the confining stress
     ``sigma_3`` (10, 20, 40, 80 kPa by default, the order of the stresses in front of the
     knife, or ``--confining-stress-kPa``) on the sample's current height; the top platen
-    is first servo-controlled to ``sigma_3`` too (consolidation, ``CONSOLIDATE_S``), then
-    moves down at ``UCS_SPEED_M_S`` to ``--max-strain`` (default 0.3). The walls are
-    frictionless (soil-steel friction and rolling friction 0 for this test only),
-    standing for a membrane, a common convention of DEM biaxial tests. The peak axial
-    stress ``sigma_1`` at each confinement is fitted by least squares to Mohr-Coulomb,
-    ``sigma_1 = K_p sigma_3 + 2 c sqrt(K_p)`` with ``K_p = (1 + sin phi) / (1 - sin phi)``.
-    Unlike the direct shear it fails the compliant Table 3 set at field stresses; its c
-    and phi are not those of a shear box (docs/soil.md, "The biaxial test (session 11)").
+    is first servo-controlled to ``sigma_3`` too (consolidation: at least
+    ``CONSOLIDATE_S``, until every wall force has settled within 2 %), then moves down
+    at ``UCS_SPEED_M_S`` to ``--max-strain`` (default 0.45: Table 3 fails at up to 35 %
+    strain). The side walls, the platen and the floor are frictionless (soil-steel
+    friction and rolling friction 0 for this test only), standing for a membrane, a
+    common convention of DEM biaxial tests. The peak axial stress ``sigma_1`` at each
+    confinement (the first peak, where the sample fails) is fitted by least squares to
+    Mohr-Coulomb, ``sigma_1 = K_p sigma_3 + 2 c sqrt(K_p)`` with ``K_p = (1 + sin phi) /
+    (1 - sin phi)``. Unlike the direct shear it fails the compliant Table 3 set at field
+    stresses; its c and phi are not those of a shear box (docs/soil.md, "The biaxial test
+    (session 11)").
 repose
     An unbonded column (0.15 x 0.3 m) released on the floor; after settling, the angle of
     the two flanks from a straight-line fit of the surface between 15 % and 75 % of the heap
@@ -68,9 +71,15 @@ NORMAL_STRESSES_KPA = (100.0, 200.0, 300.0, 400.0)
 UCS_W_M, UCS_H_M = 0.12, 0.24
 UCS_SPEED_M_S = 0.02
 CONFINING_STRESSES_KPA = (10.0, 20.0, 40.0, 80.0)
-BIAXIAL_MAX_STRAIN = 0.3
+BIAXIAL_MAX_STRAIN = 0.45
 #: Axial stress smoothing window of the biaxial test (steps of STEP_S): contact rattle.
 BIAXIAL_SMOOTH = 25
+#: The biaxial consolidation lasts at least CONSOLIDATE_S and ends once every wall force
+#: has stayed within BIAXIAL_SETTLED_ERROR of its target for BIAXIAL_SETTLED_STEPS steps,
+#: or at BIAXIAL_CONSOLIDATE_MAX_S (s) at the latest (``consolidated`` False then).
+BIAXIAL_SETTLED_ERROR = 0.02
+BIAXIAL_SETTLED_STEPS = 20
+BIAXIAL_CONSOLIDATE_MAX_S = 2.0
 REPOSE_W_M, REPOSE_H_M = 0.15, 0.3
 WALL_T_M = 0.004
 
@@ -224,11 +233,19 @@ def ucs(params: SoilParams, seed: int = 0, w: float = UCS_W_M, h: float = UCS_H_
 def biaxial_once(params: SoilParams, sigma3_kpa: float, seed: int = 0, w: float = UCS_W_M,
                  h: float = UCS_H_M, max_strain: float = BIAXIAL_MAX_STRAIN) -> dict:
     """One biaxial (plane-strain) compression at confining stress ``sigma3_kpa``: the peak
-    axial stress (kPa, smoothed over BIAXIAL_SMOOTH steps), the axial strain there, the
-    mean confining stress the side walls held during the compression (kPa), and whether
-    the stress had passed its peak before ``max_strain`` (``peak_reached``)."""
+    axial stress (kPa; the first peak of the stress smoothed over BIAXIAL_SMOOTH steps,
+    :func:`first_peak_index`, the sample's failure) and the axial strain there, whether
+    the stress fell by 10 % after it within ``max_strain`` (``failed``), the largest
+    axial stress of the run and its strain (``max_*``; a brittle sample's friction can
+    carry it above the first peak at large strains), the mean confining stress the side
+    walls held during the compression (kPa) and the consolidation's length (s;
+    ``consolidated`` False where the forces had not settled by
+    BIAXIAL_CONSOLIDATE_MAX_S). Every wall, the floor
+    included, is frictionless. Raises ValueError where ``max_strain`` leaves fewer
+    compression steps than the smoothing needs."""
     bed = build_bed(params, length_m=w, depth_m=h, seed=seed)
-    # frictionless walls (a membrane); the sample itself is the set's, deposited as usual
+    # frictionless walls, platen and floor (a membrane); the sample itself is the set's,
+    # deposited as usual
     bed = dataclasses.replace(bed, params=bed.params.replace(friction_steel=0.0,
                                                              rolling_steel=0.0))
     slab = params.slab_thickness_m
@@ -240,28 +257,36 @@ def biaxial_once(params: SoilParams, sigma3_kpa: float, seed: int = 0, w: float 
     xl, xr = -half, w + half
     y_pl = _top_of(sim) + half
     s3 = sigma3_kpa * 1e3
-    n_cons = int(round(CONSOLIDATE_S / STEP_S))
+    n_min = int(round(CONSOLIDATE_S / STEP_S))
+    n_max = int(round(BIAXIAL_CONSOLIDATE_MAX_S / STEP_S))
     fl = fr = fy = 0.0
     h0 = math.nan
     n_shear = 0
     curve = []
+    errs: list[float] = []  # the largest relative force error of each consolidation step
 
     def servo(target: float, force: float) -> float:
         return float(np.clip(SERVO_GAIN_M_S * (target - force) / target, -0.2, 0.2))
 
     k = 0
+    consolidating = True
     while True:
         height = y_pl - half + h
         width = xr - xl - 2.0 * half
         side = s3 * height * slab
+        top = s3 * width * slab
+        if consolidating and k >= n_min and (
+                k >= n_max or max(errs[-BIAXIAL_SETTLED_STEPS:]) < BIAXIAL_SETTLED_ERROR):
+            consolidating = False
+            n_cons = k
+            h0 = height
+            n_shear = int(round(max_strain * h0 / UCS_SPEED_M_S / STEP_S))
+            if n_shear <= BIAXIAL_SMOOTH:
+                raise ValueError(f"max_strain = {max_strain!r} gives {n_shear} steps of "
+                                 f"compression, fewer than the {BIAXIAL_SMOOTH + 1} that "
+                                 f"the {BIAXIAL_SMOOTH}-step smoothing needs")
         vl, vr = servo(side, fl), -servo(side, fr)
-        if k < n_cons:
-            vy = -servo(s3 * width * slab, fy)
-        else:
-            if k == n_cons:
-                h0 = height
-                n_shear = int(round(max_strain * h0 / UCS_SPEED_M_S / STEP_S))
-            vy = -UCS_SPEED_M_S
+        vy = -servo(top, fy) if consolidating else -UCS_SPEED_M_S
         loads = sim.advance(STEP_S, np.array([[xl, 0.0, 0.0], [xr, 0.0, 0.0], [0.0, y_pl, 0.0]]),
                             np.array([[vl, 0.0, 0.0], [vr, 0.0, 0.0], [0.0, vy, 0.0]]))
         xl += vl * STEP_S
@@ -271,7 +296,9 @@ def biaxial_once(params: SoilParams, sigma3_kpa: float, seed: int = 0, w: float 
         fr = float(loads.total_force_N[1, 0])
         fy = float(loads.total_force_N[2, 1])
         k += 1
-        if k > n_cons:
+        if consolidating:
+            errs.append(max(abs(fl - side) / side, abs(fr - side) / side, abs(fy - top) / top))
+        else:
             height = y_pl - half + h
             width = xr - xl - 2.0 * half
             curve.append(((h0 - height) / h0, fy / (width * slab) / 1e3,
@@ -288,12 +315,14 @@ def biaxial_once(params: SoilParams, sigma3_kpa: float, seed: int = 0, w: float 
     first = first_peak_index(s1)
     return {
         "confining_stress_kPa": float(c[:, 2].mean()),
-        "peak_axial_stress_kPa": float(s1[j]),
-        "strain_at_peak": float(c[j + m // 2, 0]),
-        # the peak is a peak only if the stress fell after it by more than the rattle
-        "peak_reached": bool(s1[j:].min() < 0.98 * s1[j]),
-        "first_peak_axial_stress_kPa": float(s1[first]),
-        "strain_at_first_peak": float(c[first + m // 2, 0]),
+        "peak_axial_stress_kPa": float(s1[first]),
+        "strain_at_peak": float(c[first + m // 2, 0]),
+        # failed: the stress fell by 1 - FIRST_PEAK_DROP after the peak within max_strain
+        "failed": bool(s1[first:].min() < s1[first] - (1.0 - FIRST_PEAK_DROP) * abs(s1[first])),
+        "max_axial_stress_kPa": float(s1[j]),
+        "strain_at_max": float(c[j + m // 2, 0]),
+        "consolidation_s": n_cons * STEP_S,
+        "consolidated": bool(n_cons < n_max),
         "bonds_broken": sim.bonds_broken_tension + sim.bonds_broken_shear,
         "n_bonds": sim.n_bonds,
     }
@@ -310,7 +339,7 @@ def first_peak_index(stress: np.ndarray) -> int:
     brittle sample, before friction carries the stress up again); the overall maximum
     where it never falls that far."""
     run = np.maximum.accumulate(stress)
-    fell = np.flatnonzero(stress < FIRST_PEAK_DROP * run)
+    fell = np.flatnonzero(stress < run - (1.0 - FIRST_PEAK_DROP) * np.abs(run))
     if fell.size == 0:
         return int(np.argmax(stress))
     return int(np.argmax(stress[: fell[0]]))
@@ -330,7 +359,8 @@ def mohr_coulomb_from_peaks(sigma3_kpa, sigma1_kpa) -> tuple[float, float]:
 def biaxial(params: SoilParams, seeds=(0,), stresses=CONFINING_STRESSES_KPA,
             **kw) -> dict:
     """Biaxial compression at several confining stresses, samples of ``seeds`` averaged
-    per stress; Mohr-Coulomb fit of the mean peaks (kPa, degrees)."""
+    per stress; Mohr-Coulomb fit of the mean peaks (kPa, degrees), and (``max_*``) of the
+    mean largest stresses."""
     groups = _samples(
         biaxial_once, params, stresses, seeds,
         lambda s, seed, r: (f"[biaxial] sigma_3 {s:.0f} kPa seed {seed}: held "
@@ -338,11 +368,9 @@ def biaxial(params: SoilParams, seeds=(0,), stresses=CONFINING_STRESSES_KPA,
                             f"{r['peak_axial_stress_kPa']:.1f} kPa at strain "
                             f"{r['strain_at_peak']:.3f}"), **kw)
     s3, s1 = _mean(groups, "confining_stress_kPa"), _mean(groups, "peak_axial_stress_kPa")
-    strain, f1 = _mean(groups, "strain_at_peak"), _mean(groups, "first_peak_axial_stress_kPa")
-    fstrain = _mean(groups, "strain_at_first_peak")
-    reached = [int(sum(v["peak_reached"] for v in vals)) for vals in groups]
+    smax = _mean(groups, "max_axial_stress_kPa")
     c, phi = mohr_coulomb_from_peaks(s3, s1)
-    c1, phi1 = mohr_coulomb_from_peaks(s3, f1)
+    cmax, phimax = mohr_coulomb_from_peaks(s3, smax)
     return {
         "test": "biaxial",
         "params": params.name,
@@ -350,12 +378,13 @@ def biaxial(params: SoilParams, seeds=(0,), stresses=CONFINING_STRESSES_KPA,
         "friction_angle_deg": phi,
         "confining_stress_kPa": s3,
         "peak_axial_stress_kPa": s1,
-        "strain_at_peak": strain,
-        "samples_past_peak": reached,
-        "first_peak_cohesion_kPa": c1,
-        "first_peak_friction_angle_deg": phi1,
-        "first_peak_axial_stress_kPa": f1,
-        "strain_at_first_peak": fstrain,
+        "strain_at_peak": _mean(groups, "strain_at_peak"),
+        "samples_failed": [int(sum(v["failed"] for v in vals)) for vals in groups],
+        "samples_consolidated": [int(sum(v["consolidated"] for v in vals)) for vals in groups],
+        "max_cohesion_kPa": cmax,
+        "max_friction_angle_deg": phimax,
+        "max_axial_stress_kPa": smax,
+        "strain_at_max": _mean(groups, "strain_at_max"),
         "target_confining_stress_kPa": list(stresses),
         "seeds": list(seeds),
         "wall_friction": 0.0,
@@ -496,7 +525,7 @@ def main(argv: list[str] | None = None) -> int:
                          "each in (0, 1000]; default 10 20 40 80)")
     ap.add_argument("--max-strain", type=float, default=None,
                     help="ucs, biaxial: axial strain at which the test stops (0 < s <= 0.5; "
-                         "default 0.08 for ucs, 0.3 for biaxial; with --quick 0.01)")
+                         "default 0.08 for ucs, 0.45 for biaxial; with --quick 0.01)")
     a = ap.parse_args(argv)
     p = get_params(a.params)
     try:
@@ -543,8 +572,11 @@ def main(argv: list[str] | None = None) -> int:
         stresses = (20.0, 80.0) if a.quick else CONFINING_STRESSES_KPA
         if a.confining_stress_kPa is not None:
             stresses = tuple(a.confining_stress_kPa)
-        out = biaxial(p, seeds=tuple(range(a.seeds)), stresses=stresses,
-                      max_strain=a.max_strain, **kw)
+        try:
+            out = biaxial(p, seeds=tuple(range(a.seeds)), stresses=stresses,
+                          max_strain=a.max_strain, **kw)
+        except ValueError as exc:  # too short a compression for the smoothing
+            ap.error(f"--max-strain {a.max_strain!r}: {exc}")
     elif a.test == "restitution":
         if a.dt_s in ("default", "stable"):
             dt = None if a.dt_s == "default" else "stable"

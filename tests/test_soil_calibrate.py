@@ -143,7 +143,7 @@ def test_biaxial_json_structure_and_servo(capsys):
     r = run_cmd("biaxial", "--quick", "--seeds", "1", "--params", "paper_table3",
                 "--confining-stress-kPa", "20", "60")
     for k in ("cohesion_kPa", "friction_angle_deg", "confining_stress_kPa",
-              "peak_axial_stress_kPa", "strain_at_peak", "first_peak_cohesion_kPa"):
+              "peak_axial_stress_kPa", "strain_at_peak", "max_cohesion_kPa", "samples_failed"):
         assert k in r
     assert r["target_confining_stress_kPa"] == [20.0, 60.0]
     assert r["confining_stress_kPa"] == pytest.approx([20.0, 60.0], rel=0.25)
