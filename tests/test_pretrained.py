@@ -51,3 +51,25 @@ def test_pretrained_provenance_is_recorded() -> None:
     for readme in (PRE / "README.md", PRE.parent.parent / "README.md"):
         text = " ".join(readme.read_text().replace("\\\n", " ").split())
         assert recipe in text, readme
+
+
+def test_seed_table_holds_the_committed_run_and_one_recipe() -> None:
+    """agents/pretrained/eval_seeds.json (the five training seeds of the recipe on the
+    held-out seeds): the committed run's row is eval.json's PPO result and config.json's
+    seed, every run used the committed recipe but for its seed, and the summary is the
+    mean of the rows."""
+    tab = json.loads((PRE / "eval_seeds.json").read_text())
+    cfg = json.loads((PRE / "config.json").read_text())
+    ev = json.loads((PRE / "eval.json").read_text())["results"]["PPO"]
+    runs = tab["runs"]
+    committed = [r for r in runs if r["committed"]]
+    assert len(committed) == 1 and committed[0]["seed"] == cfg["seed"]
+    assert committed[0]["held_out"]["return_mean"] == ev["return_mean"]
+    assert len({r["seed"] for r in runs}) == len(runs) == tab["summary"]["n_seeds"]
+    for r in runs:
+        cmd = r["train_command"].replace(f"--seed {r['seed']} ", "--seed S ")
+        assert "--seed S " in cmd
+        assert f"--timesteps {cfg['timesteps']} --n-envs {cfg['n_envs']} " in cmd
+        assert r["held_out"]["episodes"] == ev["episodes"]
+    mean = float(np.mean([r["held_out"]["return_mean"] for r in runs]))
+    assert tab["summary"]["return_mean_over_seeds"] == pytest.approx(mean, rel=1e-12)
