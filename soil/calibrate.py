@@ -80,6 +80,9 @@ BIAXIAL_SMOOTH = 25
 BIAXIAL_SETTLED_ERROR = 0.02
 BIAXIAL_SETTLED_STEPS = 20
 BIAXIAL_CONSOLIDATE_MAX_S = 2.0
+#: A biaxial sample has failed once its axial stress falls this far below its running
+#: maximum (a brittle bonded sample drops by a third or more when its bonds go).
+FIRST_PEAK_DROP = 0.9
 REPOSE_W_M, REPOSE_H_M = 0.15, 0.3
 WALL_T_M = 0.004
 
@@ -234,15 +237,15 @@ def biaxial_once(params: SoilParams, sigma3_kpa: float, seed: int = 0, w: float 
                  h: float = UCS_H_M, max_strain: float = BIAXIAL_MAX_STRAIN) -> dict:
     """One biaxial (plane-strain) compression at confining stress ``sigma3_kpa``: the peak
     axial stress (kPa; the first peak of the stress smoothed over BIAXIAL_SMOOTH steps,
-    :func:`first_peak_index`, the sample's failure) and the axial strain there, whether
-    the stress fell by 10 % after it within ``max_strain`` (``failed``), the largest
+    :func:`first_peak`, the sample's failure) and the axial strain there, whether the
+    stress fell by 10 % after it within ``max_strain`` (``failed``), the largest
     axial stress of the run and its strain (``max_*``; a brittle sample's friction can
     carry it above the first peak at large strains), the mean confining stress the side
     walls held during the compression (kPa) and the consolidation's length (s;
     ``consolidated`` False where the forces had not settled by
-    BIAXIAL_CONSOLIDATE_MAX_S). Every wall, the floor
-    included, is frictionless. Raises ValueError where ``max_strain`` leaves fewer
-    compression steps than the smoothing needs."""
+    BIAXIAL_CONSOLIDATE_MAX_S). Every wall, the floor included, is frictionless. Raises
+    ValueError where ``max_strain`` leaves fewer compression steps than the smoothing
+    needs."""
     bed = build_bed(params, length_m=w, depth_m=h, seed=seed)
     # frictionless walls, platen and floor (a membrane); the sample itself is the set's,
     # deposited as usual
@@ -312,13 +315,12 @@ def biaxial_once(params: SoilParams, sigma3_kpa: float, seed: int = 0, w: float 
     m = BIAXIAL_SMOOTH
     s1 = np.convolve(c[:, 1], np.ones(m) / m, mode="valid")  # s1[j]: steps j .. j+m-1
     j = int(np.argmax(s1))
-    first = first_peak_index(s1)
+    first, failed = first_peak(s1)
     return {
         "confining_stress_kPa": float(c[:, 2].mean()),
         "peak_axial_stress_kPa": float(s1[first]),
         "strain_at_peak": float(c[first + m // 2, 0]),
-        # failed: the stress fell by 1 - FIRST_PEAK_DROP after the peak within max_strain
-        "failed": bool(s1[first:].min() < s1[first] - (1.0 - FIRST_PEAK_DROP) * abs(s1[first])),
+        "failed": failed,
         "max_axial_stress_kPa": float(s1[j]),
         "strain_at_max": float(c[j + m // 2, 0]),
         "consolidation_s": n_cons * STEP_S,
@@ -328,21 +330,16 @@ def biaxial_once(params: SoilParams, sigma3_kpa: float, seed: int = 0, w: float 
     }
 
 
-#: A biaxial sample has failed once its axial stress falls this far below its running
-#: maximum (a brittle bonded sample drops by a third or more when its bonds go).
-FIRST_PEAK_DROP = 0.9
-
-
-def first_peak_index(stress: np.ndarray) -> int:
-    """Index of the first peak of a stress curve: the running maximum at the first point
-    where the stress has fallen below FIRST_PEAK_DROP of it (the bond failure of a
-    brittle sample, before friction carries the stress up again); the overall maximum
-    where it never falls that far."""
+def first_peak(stress: np.ndarray) -> tuple[int, bool]:
+    """The first peak of a stress curve: the index of the running maximum at the first
+    point where the stress has fallen below FIRST_PEAK_DROP of it (the bond failure of a
+    brittle sample, before friction carries the stress up again), and True; the index of
+    the overall maximum, and False, where it never falls that far (no failure seen)."""
     run = np.maximum.accumulate(stress)
     fell = np.flatnonzero(stress < run - (1.0 - FIRST_PEAK_DROP) * np.abs(run))
     if fell.size == 0:
-        return int(np.argmax(stress))
-    return int(np.argmax(stress[: fell[0]]))
+        return int(np.argmax(stress)), False
+    return int(np.argmax(stress[: fell[0]])), True
 
 
 def mohr_coulomb_from_peaks(sigma3_kpa, sigma1_kpa) -> tuple[float, float]:

@@ -9,7 +9,7 @@ import sys
 import pytest
 
 import soil
-from soil.calibrate import direct_shear, first_peak_index, mohr_coulomb_from_peaks
+from soil.calibrate import direct_shear, first_peak, mohr_coulomb_from_peaks
 
 
 def run_cmd(*args):
@@ -124,14 +124,16 @@ def test_mohr_coulomb_fit_of_compression_peaks():
 
 def test_first_peak_is_the_bond_failure():
     """A curve that rises, drops by a third (bonds breaking) and rises again higher (by
-    friction) has its first peak at the first maximum; one that never drops by a tenth has
-    it at the overall maximum."""
+    friction) has its first peak at the first maximum, and failed; one that never drops by
+    a tenth has it at the overall maximum, and did not."""
     import numpy as np
 
     brittle = np.array([0.0, 50.0, 100.0, 60.0, 80.0, 120.0, 110.0])
-    assert first_peak_index(brittle) == 2 and int(np.argmax(brittle)) == 5
+    assert first_peak(brittle) == (2, True) and int(np.argmax(brittle)) == 5
     ductile = np.array([0.0, 50.0, 100.0, 95.0, 120.0, 115.0])
-    assert first_peak_index(ductile) == 4
+    assert first_peak(ductile) == (4, False)
+    # a curve starting below zero (a platen that has not yet reached the sample)
+    assert first_peak(np.array([-5.0, 10.0, 20.0, 5.0])) == (2, True)
 
 
 def test_biaxial_json_structure_and_servo(capsys):
