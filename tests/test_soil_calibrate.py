@@ -34,22 +34,28 @@ def test_direct_shear_json_structure():
 def test_direct_shear_takes_normal_stresses(capsys):
     """--normal-stress-kPa sets the stresses (a low-stress test of the env's soil); fewer
     than two different values, a value out of (0, 1000] kPa, or another test, is refused."""
-    from soil.calibrate import main
 
     r = run_cmd("direct-shear", "--quick", "--seeds", "1", "--params", "paper_table3",
                 "--normal-stress-kPa", "20", "40")
     assert r["target_normal_stress_kPa"] == [20.0, 40.0]
     # the servo holds the platen near the set stresses (quick run: 25 %)
     assert r["normal_stress_kPa"] == pytest.approx([20.0, 40.0], rel=0.25)
-    for bad in (["--normal-stress-kPa", "20"], ["--normal-stress-kPa", "20", "20"],
-                ["--normal-stress-kPa", "0", "20"], ["--normal-stress-kPa", "20", "nan"],
-                ["--normal-stress-kPa", "20", "2000"]):
+    _refuses_bad_stresses(capsys, "direct-shear", "--normal-stress-kPa")
+
+
+def _refuses_bad_stresses(capsys, test, flag):
+    """``flag`` (a list of stresses for ``test``) is refused, naming it, with fewer than two
+    different values, a value out of (0, 1000] kPa, or with another test."""
+    from soil.calibrate import main
+
+    for bad in ([flag, "20"], [flag, "20", "20"], [flag, "0", "20"], [flag, "20", "nan"],
+                [flag, "20", "inf"], [flag, "20", "2000"]):
         with pytest.raises(SystemExit):
-            main(["direct-shear", "--quick", *bad])
-        assert "--normal-stress-kPa" in capsys.readouterr().err
+            main([test, "--quick", *bad])
+        assert flag in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        main(["ucs", "--quick", "--normal-stress-kPa", "20", "40"])
-    assert "direct-shear test only" in capsys.readouterr().err
+        main(["ucs", "--quick", flag, "20", "40"])
+    assert f"{test} test only" in capsys.readouterr().err
 
 
 def test_ucs_and_repose_json_structure():
@@ -149,18 +155,14 @@ def test_biaxial_json_structure_and_servo(capsys):
         assert k in r
     assert r["target_confining_stress_kPa"] == [20.0, 60.0]
     assert r["confining_stress_kPa"] == pytest.approx([20.0, 60.0], rel=0.25)
-    # the quick run stops at 1 % strain, before the sample has consolidated fully: only
-    # finite, positive stresses are asked of it (the full test: the next test)
+    # the quick run stops at 1 % strain, long before the sample fails: only finite,
+    # positive stresses are asked of it (the full sample: the next test)
     assert all(0.0 < s1 < 1e4 for s1 in r["peak_axial_stress_kPa"])
     assert all(0.0 < e <= 0.01 * (1 + 1e-9) for e in r["strain_at_peak"])
-    for bad in (["--confining-stress-kPa", "20"], ["--confining-stress-kPa", "0", "20"],
-                ["--confining-stress-kPa", "20", "inf"]):
-        with pytest.raises(SystemExit):
-            main(["biaxial", "--quick", *bad])
-        assert "--confining-stress-kPa" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["ucs", "--quick", "--confining-stress-kPa", "20", "40"])
-    assert "biaxial test only" in capsys.readouterr().err
+    _refuses_bad_stresses(capsys, "biaxial", "--confining-stress-kPa")
+    with pytest.raises(SystemExit):  # too short a compression for the smoothing
+        main(["biaxial", "--quick", "--max-strain", "0.002"])
+    assert "--max-strain 0.002" in capsys.readouterr().err
 
 
 def test_biaxial_bonds_carry_the_cohesion():
