@@ -83,6 +83,11 @@ njit_serial = numba.njit(cache=True, fastmath=FASTMATH_FLAGS, error_model="numpy
 #: off because it multiplies compile time).
 njit_inline = njit_serial
 
+#: Helper whose result two call sites must agree on bit for bit (a decision two loops take
+#: from the same inputs): no fast-math flags, so that LLVM may not contract or reorder its
+#: arithmetic differently where it inlines it.
+njit_strict = numba.njit(cache=True, fastmath=False, error_model="numpy")
+
 #: Per-particle / per-pair helper called from the loops of both the serial and the parallel
 #: kernels: inlined at numba IR level, because a call with array arguments that LLVM does
 #: not inline costs tens of nanoseconds (measured: the half kick 7 -> 54 us per substep).

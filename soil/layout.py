@@ -42,9 +42,10 @@ BOND_JUST_OFFSET = 10
 S_AX, S_AY, S_BX, S_BY, S_HALF = range(5)
 NSF = 5
 # tool segment ints: tool index, has a predecessor / a successor on the same tool (the
-# successor of segment s is s + 1)
-S_TOOL, S_PRED, S_SUCC = range(3)
-NSI = 3
+# successor of segment s is s + 1), the vertex with the successor is a shallow bend
+# (soil.tools.SMOOTH_BEND_DEG: one smooth face, a particle facing both takes one contact)
+S_TOOL, S_PRED, S_SUCC, S_SMOOTH = range(4)
+NSI = 4
 # segment world state at the current substep
 SW_AX, SW_AY, SW_BX, SW_BY, SW_OX, SW_OY, SW_VX, SW_VY, SW_W = range(9)
 NSW = 9

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit_always_inline, njit_serial
+from ._jit import njit_always_inline, njit_serial, njit_strict
 from .grid import bin_particles
 from .laws import hertz_mindlin
 from .layout import (
@@ -128,6 +128,7 @@ from .layout import (
     S_BY,
     S_HALF,
     S_PRED,
+    S_SMOOTH,
     S_SUCC,
     S_TOOL,
     SD_C,
@@ -479,6 +480,28 @@ def _closest_on_segment(px, py, ax, ay, bx, by):
     return ax + u * ex, ay + u * ey, u
 
 
+@njit_strict
+def _bend_pair(px, py, ax, ay, bx, by, cx, cy):
+    """Which face of a shallow bend A-B-C takes a particle at (px, py): 0 where it does not
+    project into the interior of both segments A-B and B-C (the vertex rules decide), 1
+    where it does and A-B is the nearer (or as near), 2 where B-C is the nearer. Strict
+    arithmetic: the loops of both segments call it with the same inputs and must agree."""
+    ex = bx - ax
+    ey = by - ay
+    fx = cx - bx
+    fy = cy - by
+    u = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
+    w = ((px - bx) * fx + (py - by) * fy) / (fx * fx + fy * fy)
+    if not (0.0 < u < 1.0 and 0.0 < w < 1.0):
+        return 0
+    # squared distances to the two centre lines
+    c1 = (px - ax) * ey - (py - ay) * ex
+    c2 = (px - bx) * fy - (py - by) * fx
+    d1 = c1 * c1 / (ex * ex + ey * ey)
+    d2 = c2 * c2 / (fx * fx + fy * fy)
+    return 2 if d2 < d1 else 1
+
+
 @njit_serial
 def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, cell_list, dt, cnt):
     """Soil-steel contacts between particles and tool segments (thick polylines).
@@ -488,11 +511,14 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
     closest point is the vertex on both segments (beyond a convex corner) is pushed by the
     segment that ends there only, and one past the end of a segment (clamped u = 1) that
     projects onto its successor's face is pushed by that face only (the successor's face
-    is never farther than the vertex, so no contact is lost). Only a particle in a concave
-    corner, facing both faces, is pushed by both. A contact that passes from one segment
-    to the next of the same tool (either way) keeps its tangential and rolling springs:
-    the segment that gives it up hands them to the one that takes it, unless that one has
-    a contact of its own with the particle (a concave corner). ``seg_load[s]`` accumulates
+    is never farther than the vertex, so no contact is lost). A particle in a concave
+    corner, facing both faces, is pushed by both, unless the vertex is a shallow bend
+    (``S_SMOOTH``, soil.tools.SMOOTH_BEND_DEG: the polyline stands for a smooth curve
+    there), where the nearer face pushes it alone (the earlier segment on a tie). A contact
+    that passes from one segment to the next of the same tool (either way) keeps its
+    tangential and rolling springs: the segment that gives it up hands them to the one
+    that takes it, unless that one has a contact of its own with the particle (a concave
+    corner). ``seg_load[s]`` accumulates
     the force of the particles on the segment (N, slab) and its moment about the segment
     midpoint (N m), summed in particle order (so the sums do not depend on which cells the
     particles are binned in).
@@ -526,6 +552,9 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
         if succ:
             nex = segw[s + 1, SW_BX] - bx
             ney = segw[s + 1, SW_BY] - by
+        # shallow bends at either end: one smooth face there (soil.tools.SMOOTH_BEND_DEG)
+        smooth_next = succ and seg_i[s, S_SMOOTH] != 0
+        smooth_prev = pred != 0 and seg_i[s - 1, S_SMOOTH] != 0
         mx = 0.5 * (ax + bx)
         my = 0.5 * (ay + by)
         g = grow + half
@@ -550,8 +579,22 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
                     # past this end, onto the successor's face: the successor's contact
                     onward = (px - bx) * nex + (py - by) * ney
                     to_next = u >= 1.0 and onward > 0.0
-                    if delta <= 0.0 or d0 <= 0.0 or (u <= 0.0 and pred != 0) or to_next:
-                        if to_next and th_t[s + 1, i] == 0.0 and th_r[s + 1, i] == 0.0:
+                    # at a shallow bend the particle may face both faces (on the concave
+                    # side, both projections interior): the nearer face takes it, and on
+                    # a tie the earlier segment (_bend_pair, which both segments' loops
+                    # evaluate alike)
+                    pair_next = 0
+                    if smooth_next:
+                        pair_next = _bend_pair(px, py, ax, ay, bx, by,
+                                               segw[s + 1, SW_BX], segw[s + 1, SW_BY])
+                    pair_prev = 0
+                    if smooth_prev:
+                        pair_prev = _bend_pair(px, py, segw[s - 1, SW_AX], segw[s - 1, SW_AY],
+                                               segw[s - 1, SW_BX], segw[s - 1, SW_BY], bx, by)
+                    give_next = to_next if pair_next == 0 else pair_next == 2
+                    give_prev = (u <= 0.0 and pred != 0) if pair_prev == 0 else pair_prev == 1
+                    if delta <= 0.0 or d0 <= 0.0 or give_prev or give_next:
+                        if give_next and th_t[s + 1, i] == 0.0 and th_r[s + 1, i] == 0.0:
                             # the contact slides on to the successor: its springs go with it
                             th_t[s + 1, i] = th_t[s, i]
                             th_r[s + 1, i] = th_r[s, i]
@@ -560,10 +603,12 @@ def tool_forces(P, Q, seg, seg_i, segw, th_t, th_r, seg_load, prm, cell_start, c
                         continue
                     ht0 = th_t[s, i]
                     hr0 = th_r[s, i]
-                    if (ht0 == 0.0 and hr0 == 0.0 and succ and onward <= 0.0
+                    next_leaves = onward <= 0.0 if pair_next == 0 else pair_next == 1
+                    if (ht0 == 0.0 and hr0 == 0.0 and succ and next_leaves
                             and (th_t[s + 1, i] != 0.0 or th_r[s + 1, i] != 0.0)):
                         # a contact coming back from the successor (which leaves it here,
-                        # its u <= 0 rule): take its springs
+                        # by its u <= 0 rule or, at a shallow bend, as the farther face):
+                        # take its springs
                         ht0 = th_t[s + 1, i]
                         hr0 = th_r[s + 1, i]
                         th_t[s + 1, i] = 0.0

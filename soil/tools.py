@@ -8,8 +8,23 @@ import math
 import numpy as np
 
 from ._jit import njit_serial
-from .layout import NSF, NSI, S_AX, S_AY, S_BX, S_BY, S_HALF, S_PRED, S_SUCC, S_TOOL
+from .layout import NSF, NSI, S_AX, S_AY, S_BX, S_BY, S_HALF, S_PRED, S_SMOOTH, S_SUCC, S_TOOL
 from .params import is_real
+
+#: A vertex where the polyline turns by more than 0 and at most this many degrees is a
+#: shallow bend: the polyline stands for a smooth curve there (the curved knives' 1.88 and
+#: 3.75 deg bends), so a particle on the concave side that faces both faces is pushed by
+#: the nearer one only, as a smooth face would push it once. At a sharper bend (a real
+#: corner) a particle in the corner is pushed by both faces.
+SMOOTH_BEND_DEG = 10.0
+
+
+def turn_deg(points_m: np.ndarray) -> np.ndarray:
+    """The turn of a polyline at each interior vertex (degrees, in (-180, 180]; positive
+    counter-clockwise), (K - 2,) for K points."""
+    d = np.diff(np.asarray(points_m, dtype=np.float64), axis=0)
+    a = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
+    return (np.diff(a) + 180.0) % 360.0 - 180.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +113,7 @@ def pack_tools(tools: list[Tool], slab_m: float):
         if not isinstance(tool, Tool):
             raise ValueError(f"tools[{t_idx}]={tool!r} must be a soil.Tool")
         pts = tool.points_local_m
+        turns = np.abs(turn_deg(pts))
         idx = []
         for s in range(tool.n_segments):
             row = np.zeros(NSF)
@@ -109,6 +125,8 @@ def pack_tools(tools: list[Tool], slab_m: float):
             irow[S_TOOL] = t_idx
             irow[S_PRED] = 1 if s > 0 else 0
             irow[S_SUCC] = 1 if s < tool.n_segments - 1 else 0
+            irow[S_SMOOTH] = 1 if (s < tool.n_segments - 1
+                                   and 1e-9 < turns[s] <= SMOOTH_BEND_DEG) else 0
             irows.append(irow)
             scale.append(tool.width_m[s] / slab_m)
             mids.append(0.5 * (pts[s] + pts[s + 1]))

@@ -193,6 +193,82 @@ def test_a_concave_corner_pushes_with_both_faces():
     np.testing.assert_allclose(f, f_sum, rtol=1e-9, atol=1e-12)
 
 
+
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+def test_a_shallow_concave_bend_is_one_smooth_face(side):
+    """At a shallow concave bend (3.75 deg, the curved knives' bends) the polyline stands for
+    a smooth curve: a particle 1 mm into both faces, 0.1 mm to one side of the bisector, is
+    pushed once, by the nearer face, with the force of one long segment along that face
+    (round-off). Before session 11 both faces pushed, twice the force (x1.99 in session
+    10's check)."""
+    p = soil.get_params("paper_table3", gravity_m_s2=0.0)
+    r = p.radius_m
+    a = math.radians(3.75)
+    v = np.array([0.3, 0.2])
+    d0 = np.array([1.0, 0.0])  # the first face, towards the vertex
+    d1 = np.array([math.cos(a), math.sin(a)])  # the second, turning up: concave above
+    n0, n1 = np.array([0.0, 1.0]), np.array([-math.sin(a), math.cos(a)])
+    bend = soil.Tool(points_local_m=[v - 0.05 * d0, v, v + 0.05 * d1], width_m=[0.15, 0.15])
+    gap = r + 0.5 * bend.thickness_m - 1e-3
+    bis = (n0 + n1) / np.linalg.norm(n0 + n1)
+    along = (d0 + d1) / np.linalg.norm(d0 + d1)
+    # on the bisector both faces are gap / cos(a / 2) away; shift along the face by 0.1 mm
+    xy = v + gap / math.cos(0.5 * a) * bis + side * 1e-4 * along
+    near_d, near_n = (d1, n1) if side > 0 else (d0, n0)
+    one = soil.Tool(points_local_m=[v - 0.05 * near_d, v + 0.05 * near_d], width_m=[0.15])
+    f_bend = _one_step_force(bend, xy, p)
+    f_one = _one_step_force(one, xy, p)
+    assert np.linalg.norm(f_one) > 1.0
+    assert abs(float(np.dot(xy - v, near_n)) - gap) < 2e-5  # about 1 mm into that face
+    np.testing.assert_allclose(f_bend, f_one, rtol=1e-9, atol=1e-12)
+    # a 20 deg bend is a real corner: both faces push (more than 1.8 times one face)
+    b = math.radians(20.0)
+    e1, m1 = np.array([math.cos(b), math.sin(b)]), np.array([-math.sin(b), math.cos(b)])
+    sharp = soil.Tool(points_local_m=[v - 0.05 * d0, v, v + 0.05 * e1], width_m=[0.15, 0.15])
+    mid = (n0 + m1) / np.linalg.norm(n0 + m1)
+    xy2 = v + gap / math.cos(0.5 * b) * mid
+    flat = soil.Tool(points_local_m=[v - 0.05 * d0, v + 0.05 * d0], width_m=[0.15])
+    assert np.linalg.norm(_one_step_force(sharp, xy2, p)) > 1.8 * np.linalg.norm(
+        _one_step_force(flat, xy2, p))
+
+
+def test_a_particle_rests_on_a_shallow_concave_bend_as_on_a_flat_face():
+    """A particle settling under gravity at the vertex of a shallow V (two faces 1.875 deg
+    from the horizontal, a 3.75 deg concave bend) sinks into it as into one flat face:
+    one Hertz contact carrying its weight. Reference: the same particle on a flat segment;
+    tolerance 1 % of the overlap (the face's tilt changes the normal load by 0.05 %, the
+    overlap by a third of that). With both faces pushing, the overlap would be 2^(-2/3) =
+    0.63 of it."""
+    from soil.bed import Bed
+
+    p = soil.get_params("paper_table3")
+    r = p.radius_m
+    a = math.radians(1.875)
+    v = np.array([0.3, 0.2])
+    vee = soil.Tool(points_local_m=[v + 0.05 * np.array([-math.cos(a), math.sin(a)]), v,
+                                    v + 0.05 * np.array([math.cos(a), math.sin(a)])],
+                    width_m=[0.15, 0.15])
+    flat = soil.Tool(points_local_m=[v - [0.05, 0.0], v + [0.05, 0.0]], width_m=[0.15])
+    half = 0.5 * flat.thickness_m
+
+    def overlap(tool):
+        b = Bed.from_particles(p, np.array([v + [0.0, r + half + 1e-4]]), np.array([r]),
+                               1.0, 0.5)
+        sim = soil.SoilSim(b, tools=[tool], walls=(), sleep=False, dt_s=2e-5, threads=1)
+        still = np.zeros((1, 3))
+        for _ in range(400):
+            sim.advance(1e-3, poses=still, velocities=still)
+        # the overlap with the nearer face: r + half less the distance to its centre line
+        rel = sim.positions_m[0] - v
+        faces = np.diff(tool.points_local_m, axis=0)
+        faces /= np.linalg.norm(faces, axis=1)[:, None]
+        return r + half - min(abs(rel[0] * e[1] - rel[1] * e[0]) for e in faces)
+
+    d_flat = overlap(flat)
+    d_vee = overlap(vee)
+    assert d_flat > 1e-5  # a real overlap (m)
+    assert d_vee == pytest.approx(d_flat, rel=0.01)
+
 def _slide_across(tool_kwargs, xy, v_mps, params, chunks=300, chunk_s=1e-3):
     """A particle resting under gravity on a horizontal tool (``soil.Tool(**tool_kwargs)``)
     that then moves along x at ``v_mps`` for ``chunks`` calls of ``chunk_s``: per call the
