@@ -137,7 +137,7 @@ class ShovelSoilEnv(gym.Env):
     ``bin_length_m`` (3.5), ``bin_depth_m`` (0.2: the soil bed's depth, DEM only, in
     [0.15, 0.5] m), ``bed_seed`` (0: which cached bed template),
     ``side_restraint`` (True: the soil beside the knife's strip, :class:`soil.SideRestraint`
-    with its defaults, among them ``support_factor`` 4, set from the 3-D strip of
+    with its defaults, among them ``support_factor`` 4.5, set from the 3-D strip of
     :mod:`soil.dem3d`; a dict overrides them, e.g. ``{"support_factor": 1.0}``, the
     at-rest strength; False: the bare plane bed), ``end_wall``
     (None: a wall at the bin's end only without the side restraint; True/False forces it),

@@ -64,9 +64,13 @@ FLOOR_BOND_RADII = 2.5
 #: (0.2 m/s, 90 r/min) 3-D 113.3 / 119.5 mm, plane 117.7 mm at x4. Session 10, a contact
 #: keeping its springs across a vertex: 3-D 121.1 +- 2.7 mm (beds 0-3), plane 145.4 / 123.1
 #: mm at x1 / x4 (30 beds); fast point 3-D 118.0 +- 1.0 (beds 0-3), plane 118.2 mm at x4;
-#: slow point 3-D 114.5 +- 2.0, plane 117.2 mm at x4. A calibration against our own 3-D
-#: model, not against field data.
-SIDE_SUPPORT_FACTOR = 4.0
+#: slow point 3-D 114.5 +- 2.0, plane 117.2 mm at x4. Session 11, ten 3-D beds at the
+#: optimum and six at each field point: 3-D 120.7 +- 2.5 / 118.6 +- 1.2 / 113.9 +- 2.2 mm,
+#: the plane (30 beds) 123.1 / 118.2 / 117.2 mm at x4 and 121.9 / 117.1 / 115.5 mm at x4.5:
+#: at x4.5 the three differences are +1.2 / -1.5 / +1.6 mm, each within 1.4 standard
+#: errors, against +2.4 / -0.4 / +3.3 mm (the last 2.5 standard errors) at x4, so session 12
+#: set 4.5. A calibration against our own 3-D model, not against field data.
+SIDE_SUPPORT_FACTOR = 4.5
 
 
 def variation_field(x_m: np.ndarray, variation: float, rng: np.random.Generator) -> np.ndarray:
@@ -105,7 +109,7 @@ class SideRestraint:
     side faces' strength during a bite over the at-rest tau(z): while the knife pushes, the
     strip is near passive failure and the lateral stress on its side faces, with it their
     shear strength, rises (a Rankine estimate: x1.7-2.1). The default, ``SIDE_SUPPORT_FACTOR``
-    = 4, is calibrated on the 3-D strip of :mod:`soil.dem3d` (docs/soil.md, "The 3-D check
+    = 4.5, is calibrated on the 3-D strip of :mod:`soil.dem3d` (docs/soil.md, "The 3-D check
     of the side support"); 1 is the at-rest strength (the default before session 8); stiffness
     ``k_i = F_fail,i / failure_displacement_m``, dashpot ``2 damping_ratio sqrt(k_i m_i)``.
     The soil-variation field scales ``F_fail`` and ``k`` as it scales the bonds.
