@@ -1235,7 +1235,8 @@ def _trend_confidence(t: dict[str, Any]) -> str:
     # 3 standard errors with at least TREND_MIN_SEEDS a side (Welch df ~8 for equal spreads,
     # where 3 lies beyond Student's two-sided 2 % point, 2.90); fewer seeds settle nothing.
     sure = ("the sign is established" if abs(z) >= 3 and n >= TREND_MIN_SEEDS else
-            f"not enough to establish the sign (that takes 3 with {TREND_MIN_SEEDS} seeds)")
+            f"not enough to establish the sign (that takes 3 standard errors and at least "
+             f"{TREND_MIN_SEEDS} seeds)")
     return (f"The change is {z:+.1f} standard errors of the difference over {n} seeds "
             f"(Welch): {sure}.")
 

@@ -69,7 +69,10 @@ FLOOR_BOND_RADII = 2.5
 #: the plane (30 beds) 123.1 / 118.2 / 117.2 mm at x4 and 121.9 / 117.1 / 115.5 mm at x4.5:
 #: at x4.5 the three differences are +1.2 / -1.5 / +1.6 mm, each within 1.4 standard
 #: errors, against +2.4 / -0.4 / +3.3 mm (the last 2.5 standard errors) at x4, so session 12
-#: set 4.5. A calibration against our own 3-D model, not against field data.
+#: set 4.5. On session 12's code (one contact at a shallow bend) the plane gives 120.9 /
+#: 117.0 / 116.1 mm at x4.5 (within 1.9 standard errors of 3-D) and 122.1 / 117.2 / 117.3 mm
+#: at x4 (the slow point 2.7 off). A calibration against our own 3-D model, not against
+#: field data.
 SIDE_SUPPORT_FACTOR = 4.5
 
 
