@@ -71,7 +71,9 @@ FLOOR_BOND_RADII = 2.5
 #: errors, against +2.4 / -0.4 / +3.3 mm (the last 2.5 standard errors) at x4, so session 12
 #: set 4.5. On session 12's code (one contact at a shallow bend) the plane gives 120.9 /
 #: 117.0 / 116.1 mm at x4.5 (within 1.9 standard errors of 3-D) and 122.1 / 117.2 / 117.3 mm
-#: at x4 (the slow point 2.7 off). A calibration against our own 3-D model, not against
+#: at x4 (the slow point 2.7 off). Four more 3-D beds at the slow point (session 12) make
+#: it 115.2 +- 2.9 mm over ten: the plane at x4.5 lies +0.9 mm from it (0.8 standard
+#: errors), at x4 +2.1 mm (1.7). A calibration against our own 3-D model, not against
 #: field data.
 SIDE_SUPPORT_FACTOR = 4.5
 
