@@ -73,8 +73,9 @@ FLOOR_BOND_RADII = 2.5
 #: 117.0 / 116.1 mm at x4.5 (within 1.9 standard errors of 3-D) and 122.1 / 117.2 / 117.3 mm
 #: at x4 (the slow point 2.7 off). Four more 3-D beds at the slow point (session 12) make
 #: it 115.2 +- 2.9 mm over ten: the plane at x4.5 lies +0.9 mm from it (0.8 standard
-#: errors), at x4 +2.1 mm (1.7). A calibration against our own 3-D model, not against
-#: field data.
+#: errors), at x4 +2.1 mm (1.7); four more at the fast point make it 119.2 +- 1.5 mm, the
+#: plane -2.2 mm from it at x4.5 (2.0), -2.0 mm at x4 (1.9). A calibration against our own
+#: 3-D model, not against field data.
 SIDE_SUPPORT_FACTOR = 4.5
 
 
