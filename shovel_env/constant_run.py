@@ -85,6 +85,7 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
             "seed": seed,
             "bed_seed": u.sim.bed_seed,
             "soil_params": u.sim.params.name,
+            "soil_params_changed": params_changed(u.sim.params),
             "bond_sigma_Pa": u.sim.params.bond_sigma_Pa,
             "bond_tau_Pa": u.sim.params.bond_tau_Pa,
             "radius_mm": u.sim.params.radius_m * 1e3,
@@ -116,6 +117,16 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
         }
     finally:
         env.close()
+
+
+def params_changed(params: Any) -> dict[str, Any]:
+    """The fields of the soil set ``params`` (a :class:`soil.SoilParams`) that differ from
+    the named set it was made from (``params.name``), as ``{field: value}``; empty for a
+    named set unchanged."""
+    import soil
+
+    base = soil.get_params(params.name).to_dict()
+    return {k: v for k, v in params.to_dict().items() if base.get(k) != v}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,7 +11,8 @@ the env's own motion, less the speed dips the soil causes) through
   its defaults or ``--support-factor``);
 * ``plane_bare``: the plane bed with side ties of no strength (floor ties only),
 
-all three of the same soil (``paper_table3``, the env's) and bin length, and reports for
+all three of the same soil (``paper_table3``, the env's; ``--param FIELD=VALUE ...``
+overrides fields of it in all three) and bin length, and reports for
 each the furrow depth over the measured columns (the env's measure: the deepest particle
 that moved one radius or lost half its bonds, per 10 mm column; in 3-D only particles
 within the knife's half-width of its centre plane count), its profile across the bin
@@ -130,12 +131,14 @@ def _bed_columns(x0: np.ndarray, r: np.ndarray, bin_length_m: float):
 
 
 def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed: int,
-           lo_m: float, hi_m: float, verbose: bool = False) -> dict:
-    """The 3-D run (module doc); returns its report."""
+           lo_m: float, hi_m: float, verbose: bool = False,
+           params: dict[str, float] | None = None) -> dict:
+    """The 3-D run (module doc) of the soil SOIL with the fields ``params`` overridden
+    (None: none); returns its report."""
     import soil
     from soil.dem3d import Sim3D, deposit3d
 
-    p = soil.get_params(SOIL)
+    p = soil.get_params(SOIL, **(params or {}))
     t0 = time.perf_counter()
     bed = deposit3d(p, bin_length_m, width_m, depth_m, seed, verbose=verbose)
     t_bed = time.perf_counter() - t0
@@ -194,12 +197,14 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
 
 
 def run_plane(traj: dict, bin_length_m: float, depth_m: float, seed: int, lo_m: float,
-              hi_m: float, support_factor: float) -> dict:
+              hi_m: float, support_factor: float,
+              params: dict[str, float] | None = None) -> dict:
     """The plane run (module doc) with the side restraint's ``support_factor`` (0: no
-    strength beside the strip, the floor ties kept, as in the 3-D bin); returns its report."""
+    strength beside the strip, the floor ties kept, as in the 3-D bin), of the soil SOIL
+    with the fields ``params`` overridden (None: none); returns its report."""
     import soil
 
-    p = soil.get_params(SOIL)
+    p = soil.get_params(SOIL, **(params or {}))
     bed = soil.build_bed(p, length_m=bin_length_m, depth_m=depth_m, seed=seed)
     half = 0.5 * float(np.max(traj["tool"].width_m))
     sr = soil.SideRestraint(strip_width_m=2 * half, support_factor=support_factor)
@@ -252,6 +257,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--support-factor", type=finite_float, default=None,
                     help="the plane run's SideRestraint.support_factor (default: its "
                          "default, soil.sim.SIDE_SUPPORT_FACTOR)")
+    ap.add_argument("--param", nargs="*", default=None, metavar="FIELD=VALUE",
+                    help="override soil.SoilParams fields of the soil in every model, e.g. "
+                         "restitution_soil=0.1 (an exploration)")
     ap.add_argument("--quick", action="store_true",
                     help="a 0.5 m long, 200 mm wide, 120 mm deep bin (the tests)")
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
@@ -259,6 +267,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--verbose", action="store_true", help="progress on stderr")
     a = ap.parse_args(argv)
     import soil
+    from soil.calibrate import number_items
+
+    try:
+        params = number_items(a.param, "--param", "FIELD")
+        soil.get_params(SOIL, **params)
+    except (TypeError, ValueError) as exc:
+        ap.error(f"--param: {exc}")
 
     if a.support_factor is None:
         a.support_factor = soil.sim.SIDE_SUPPORT_FACTOR
@@ -291,15 +306,17 @@ def main(argv: list[str] | None = None) -> int:
                       linkage_kwargs=env.unwrapped.sim.linkage_kwargs)
     report = {"forward_mps": a.forward, "shaft_rpm": a.shaft, "bin_length_m": length,
               "bin_depth_m": depth, "measured_from_m": lo, "measured_to_m": hi,
-              "seeds": a.seed, "soil": SOIL, "sim_time_s": len(traj["poses"]) * traj["dt_s"],
+              "seeds": a.seed, "soil": SOIL, "soil_params_changed": params,
+              "sim_time_s": len(traj["poses"]) * traj["dt_s"],
               "runs": [], "summary": {}}
     for seed in a.seed:
         for m in a.models:
             if m == "3d":
-                r = run_3d(traj, length, width, depth, seed, lo, hi, verbose=a.verbose)
+                r = run_3d(traj, length, width, depth, seed, lo, hi, verbose=a.verbose,
+                           params=params)
             else:
                 r = run_plane(traj, length, depth, seed, lo, hi,
-                              a.support_factor if m == "plane" else 0.0)
+                              a.support_factor if m == "plane" else 0.0, params=params)
             r["seed"] = seed
             report["runs"].append(r)
             if a.verbose:

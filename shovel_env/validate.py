@@ -90,7 +90,9 @@ PAPER_FIELD_POINTS: dict[str, dict[str, float]] = {
     ),
 }
 #: Table 4 (20 field points under the optimised conditions): depth and "shovel width"
-#: (the bite pitch) means, SDs (mm) and stability coefficients (1 - SD / mean).
+#: (the bite pitch) means, SDs (mm) and stability coefficients (1 - SD / mean). The
+#: conclusions give another figure for the same test, "approximately 10.6 cm" with a
+#: depth stability of 98.15 %; the issue's target, and this module, use Table 4.
 PAPER_TILLAGE = dict(
     depth_mean_mm=102.66,
     depth_sd_mm=2.1228,
@@ -1208,10 +1210,10 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             "furrow\"). Its strength is 4.5 times the direct shear's "
             "(SideRestraint.support_factor), the factor at which the plane furrow equals, "
             "within the noise, that of a 3-D strip of the same soil along the same knife path "
-            "(120.7 mm over ten beds at the optimum, 118.6 mm over six at 0.3 m/s, 140 r/min, "
-            "113.9 mm over six at 0.2 m/s, 90 r/min; python -m shovel_env.strip3d; "
-            "docs/soil.md \"More 3-D beds (session 11)\"), a calibration against our own 3-D "
-            "model, not the field. The 3-D "
+            "(120.7 mm over ten beds at the optimum, 119.2 mm over ten at 0.3 m/s, 140 r/min, "
+            "115.2 mm over ten at 0.2 m/s, 90 r/min; python -m shovel_env.strip3d; "
+            "docs/soil.md \"More 3-D beds (session 11)\" and \"Session 12\"), a "
+            "calibration against our own 3-D model, not the field. The 3-D "
             "strip itself digs 18 mm deeper than the paper's furrow, so the excess that is "
             "left is not the plane approximation."
         )

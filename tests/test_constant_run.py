@@ -14,6 +14,7 @@ def test_constant_run_reports_a_tilled_short_bin(capsys):
     constant_run.main(["--json", "--env-kwargs", "bin_length_m=1.0"])
     res = json.loads(capsys.readouterr().out)
     assert res["terminated"] and res["soil_params"] == "paper_table3" and res["bed_seed"] == 0
+    assert res["soil_params_changed"] == {}
     assert res["side_restraint"]["floor_bond"] is True
     assert res["columns"] == 20  # 1.0 m less 0.4 m at each end... of 10 mm columns: 0.2 m
     # tilled: deeper than half the 100 mm working depth, never below the 200 mm floor
@@ -112,6 +113,8 @@ def test_constant_run_overrides_soil_fields(capsys):
                        "bin_length_m=1.0"])
     res = json.loads(capsys.readouterr().out)
     assert res["bond_sigma_Pa"] == 2.45e5 and res["bond_tau_Pa"] == pytest.approx(8.64e4)
+    # the report names exactly the field that differs from the named set
+    assert res["soil_params_changed"] == {"bond_sigma_Pa": 2.45e5}
     for bad in ("no_such_field=1", "bond_sigma_Pa=-1"):
         with pytest.raises(SystemExit):
             constant_run.main(["--param", bad, "--env-kwargs", "bin_length_m=1.0"])

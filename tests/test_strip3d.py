@@ -47,6 +47,25 @@ def test_plane_over_seeds(capsys):
     assert s["furrow_depth_sd_over_seeds_mm"] == pytest.approx(np.std(d, ddof=1), rel=1e-12)
 
 
+def test_param_overrides_the_soil(capsys):
+    """--param changes the soil of every model and is recorded: bonds ten times as strong
+    break fewer on the same path and bed (the quick plane bed breaks 220 of them, 56 so)."""
+    runs = {}
+    for extra in ([], ["--param", "bond_sigma_Pa=1.225e6", "bond_tau_Pa=8.64e5"]):
+        strip3d.main(["--quick", "--json", "--models", "plane", *extra])
+        rep = json.loads(capsys.readouterr().out)
+        runs[bool(extra)] = rep
+    assert runs[False]["soil_params_changed"] == {}
+    assert runs[True]["soil_params_changed"] == {"bond_sigma_Pa": 1.225e6,
+                                                 "bond_tau_Pa": 8.64e5}
+
+    def broken(rep):
+        r = rep["runs"][0]
+        return r["bonds_broken_tension"] + r["bonds_broken_shear"]
+
+    assert broken(runs[True]) < broken(runs[False])
+
+
 def test_default_path_is_the_env_design():
     """The path defaults to the env's own design (crank 155 mm, not the linkage's 115)."""
     t = strip3d.trajectory(0.45, 140, 1.0, 0.35)
@@ -72,7 +91,9 @@ def test_soil_torque_by_virtual_power():
 
 @pytest.mark.parametrize("argv", [["--width-mm", "100"], ["--length-m", "0.5"],
                                   ["--forward", "-1"], ["--shaft", "500"],
-                                  ["--support-factor", "-1"], ["--seed", "-1"]])
+                                  ["--support-factor", "-1"], ["--seed", "-1"],
+                                  ["--param", "no_such_field=1"],
+                                  ["--param", "friction_soil=3"]])
 def test_bad_flags(argv, capsys):
     with pytest.raises(SystemExit) as e:
         strip3d.main(argv)
