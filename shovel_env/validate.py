@@ -216,6 +216,10 @@ class Episode:
     bending_bite_peak_smoothed: float = math.nan
     bending_peak_incl_first_bite: float = math.nan
     depth_columns_mm: list[float] = field(default_factory=list)
+    #: Whole-bin episodes: the top of the firm soil per 10 mm column at the end (mm; NaN
+    #: where a column holds no firm particle), a steel ruler's reading
+    #: (:meth:`shovel_env.coupling.DemBackend.firm_depth_m`); empty otherwise.
+    firm_columns_mm: list[float] = field(default_factory=list)
     depth_info_mm: list[float] = field(default_factory=list)
     pitch_turns_mm: list[float] = field(default_factory=list)
     pitch_info_mm: list[float] = field(default_factory=list)
@@ -293,6 +297,8 @@ def run_episode(
                     entry_k = len(infos) - 1
             if not whole_bin and entry_k is not None and ang[-1] - ang[entry_k] >= need:
                 break
+        if whole_bin:
+            ep.firm_columns_mm = (sim.firm_depth_m() * 1e3).tolist()
     finally:
         env.close()
     ep.steps = len(infos)
@@ -773,16 +779,23 @@ def validate(cfg: Settings, progress: Progress | None = None,
         for s in seeds
     ]
     traces["tillage"] = till[0]
-    depth_means, depth_sds, pitch_means, pitch_sds = [], [], [], []
-    for e in till:
-        d = np.array(e.depth_columns_mm)
+    depth_means, depth_sds, pitch_means, pitch_sds, firm_means = [], [], [], [], []
+    edge = int(round(PAPER_TILLAGE["pitch_mean_mm"] / 10.0))
+
+    def interior(columns: list[float]) -> np.ndarray:
         # Columns of the bin's interior: one pitch (the paper's 193.5 mm) from either end.
-        ncol = len(d)
-        edge = int(round(PAPER_TILLAGE["pitch_mean_mm"] / 10.0))
-        d = d[edge : max(edge, ncol - edge)] if ncol > 2 * edge + 2 else d
+        c = np.array(columns, dtype=float)
+        return c[edge : max(edge, len(c) - edge)] if len(c) > 2 * edge + 2 else c
+
+    for e in till:
+        d = interior(e.depth_columns_mm)
         if len(d):
             depth_means.append(float(d.mean()))
             depth_sds.append(float(d.std(ddof=1)) if len(d) > 1 else 0.0)
+        f = interior(e.firm_columns_mm)
+        f = f[np.isfinite(f)]
+        if len(f):
+            firm_means.append(float(f.mean()))
         pt = np.array(e.pitch_turns_mm[1:])  # drop the first (stalled) bite
         if len(pt):
             pitch_means.append(float(pt.mean()))
@@ -799,6 +812,7 @@ def validate(cfg: Settings, progress: Progress | None = None,
         depth_stability=comparison(
             stab(depth_means, depth_sds), None, PAPER_TILLAGE["depth_stability"], "1"
         ),
+        firm_depth=comparison(firm_means, None, PAPER_TILLAGE["depth_mean_mm"], "mm"),
         pitch=comparison(pitch_means, None, PAPER_TILLAGE["pitch_mean_mm"], "mm"),
         pitch_sd=comparison(pitch_sds, None, PAPER_TILLAGE["pitch_sd_mm"], "mm"),
         pitch_stability=comparison(
@@ -1081,7 +1095,9 @@ def markdown(report: dict[str, Any]) -> str:
         "| quantity | ours | SD over seeds | paper (field, Table 4) | error |",
         "|---|---|---|---|---|",
     ]
-    for k in ("depth", "depth_sd", "depth_stability", "pitch", "pitch_sd", "pitch_stability"):
+    keys = ("depth", "depth_sd", "depth_stability", "firm_depth", "pitch", "pitch_sd",
+            "pitch_stability")
+    for k in (k for k in keys if k in t):  # reports before session 13 have no firm_depth
         c = t[k]
         nd = 3 if "stability" in k else 1
         lines.append(
@@ -1093,7 +1109,9 @@ def markdown(report: dict[str, Any]) -> str:
         f"Kinematic pitch V*60/N from info: {_f(t['pitch_kinematic_mm']['mean'])} mm. "
         "Depth: deepest loosened particle per 10 mm column (moved one radius or half its "
         "bonds broken), the env's own measure; the knife's lowest point is "
-        f"{t['knife_working_depth_mm']:.0f} mm.",
+        f"{t['knife_working_depth_mm']:.0f} mm. Firm depth: the top of the soil that kept "
+        "half its bonds, per 10 mm column at the end of the episode, where a steel ruler "
+        "pushed through the loose soil would stop (the paper's Figure 34 measures so).",
         "",
         "## 3. Uniform design (Table 6)",
         "",

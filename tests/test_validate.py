@@ -91,9 +91,14 @@ def test_comparisons(quick: tuple[dict[str, Any], Path]) -> None:
         assert t["field"] < 1.0  # the paper's trend: loads fall at 0.3 m/s, 140 r/min
         assert t["reproduced"] == (t["ours"] < 1.0), q
     till = report["tillage"]
-    for k in ("depth", "depth_sd", "depth_stability", "pitch", "pitch_sd", "pitch_stability"):
+    for k in ("depth", "depth_sd", "depth_stability", "firm_depth", "pitch", "pitch_sd",
+              "pitch_stability"):
         assert COMPARISON_KEYS <= set(till[k]), k
     assert 0.0 < till["depth"]["ours"] <= MAX_DEPTH_MM
+    # the ruler stops on firm soil below the surface and above the bin's 200 mm floor plus
+    # a particle diameter (the floor layer is tied down); compared with Table 4's depth
+    assert 0.0 < till["firm_depth"]["ours"] <= 216.0
+    assert till["firm_depth"]["field"] == pytest.approx(102.66)
     assert till["depth"]["field"] == pytest.approx(102.66)
     assert till["pitch"]["ours"] > 0 and till["pitch"]["field"] == pytest.approx(193.5)
     assert till["depth_stability"]["ours"] <= 1.0
