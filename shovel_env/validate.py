@@ -1212,15 +1212,18 @@ def disagreements(report: dict[str, Any]) -> list[str]:
                 "more. " + _trend_confidence(t)
             )
     d = report["tillage"]["depth"]
+    fd = report["tillage"].get("firm_depth", {}).get("ours")  # absent before session 13
+    firm = (f"lies deeper still ({fd:.0f} mm, the table's firm_depth)" if fd is not None
+            else "lies as deep (constant_run's firm_depth)")
     if d["ours"] is not None and abs(d["ours"] - d["field"]) > 10:
         out.append(
             f"- depth: ours {d['ours']:.0f} mm vs 102.66 mm. The env's depth is the deepest "
             "loosened particle per 10 mm column: a knife tip at 100 mm that moves the 16 mm "
             "particle it touches already marks about 116 mm, and each bite loosens one or two "
             "more layers below the tip before the clod breaks out, unevenly (hence the SD). It "
-            "is not a quirk of that measure: the top of the soil that kept its bonds (a steel "
-            "ruler's reading, constant_run's firm_depth) lies as deep. The soil below the "
-            "reach breaks in tension at the bottom of the stroke, 61-73 mm below the tip, as "
+            "is not a quirk of that measure: the top of the soil that kept its bonds, where "
+            f"the paper's steel ruler would stop, {firm}. The soil below the reach breaks "
+            "in tension at the bottom of the stroke, 61-73 mm below the tip, as "
             "the knife pushes the bitten block back and lifts it out with the soil under it "
             "(python -m shovel_env.deep_soil --breaks; docs/soil.md, \"Where the furrow's "
             "excess forms\"). What holds the soil under the tip is the side restraint (the "
