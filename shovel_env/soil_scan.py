@@ -1,14 +1,17 @@
-"""The furrow against the soil's bond strength: whole-bin constant-speed episodes over beds.
+"""The furrow against the soil's bond strength (or any one soil field): whole-bin
+constant-speed episodes over beds.
 
-    python -m shovel_env.soil_scan --out DIR [--scales 0.3 0.5 ... 2] [--beds 6] [--jobs 2]
-        [--forward 0.45] [--shaft 140] [--param FIELD=VALUE ...] [--quick]
+    python -m shovel_env.soil_scan --out DIR [--scales 0.3 0.5 ... 2 | --field NAME --values
+        V ...] [--beds 6] [--jobs 2] [--forward 0.45] [--shaft 140] [--param FIELD=VALUE ...]
+        [--quick]
 
 For each scale s of both bond strengths of the env's soil (``bond_sigma_Pa`` and
 ``bond_tau_Pa`` of :data:`shovel_env.coupling.DEFAULT_SOIL_PARAMS` times s, every other
-field as the set has it, or as ``--param`` overrides it for every point) and each bed
-(``bed_seed`` 0 .. beds - 1), one episode of :func:`shovel_env.constant_run.run` at
-constant set-points on the uniform soil (``soil_variation=0``). Reports per scale, as mean
-and SD over the beds:
+field as the set has it, or as ``--param`` overrides it for every point), or with
+``--field NAME`` for each value of that :class:`soil.SoilParams` field (e.g.
+``--field friction_soil --values 0.3 0.6 1.5``), and each bed (``bed_seed`` 0 .. beds - 1),
+one episode of :func:`shovel_env.constant_run.run` at constant set-points on the uniform
+soil (``soil_variation=0``). Reports per point, as mean and SD over the beds:
 
 * ``depth_mm``: the env's tilled depth (``info["depth_mm"]``'s measure: the deepest
   particle per 10 mm column that moved one radius or lost half its bonds);
@@ -16,8 +19,9 @@ and SD over the beds:
   paper's way of measuring, :meth:`shovel_env.coupling.DemBackend.firm_depth_m`);
 * the median per-step torque and bending peaks and the bonds broken;
 
-and writes ``DIR/soil_scan.json`` and ``DIR/soil_scan.png`` (both depths against s, with
-the knife's 100 mm reach and the paper's 102.66 mm), each file whole or not at all.
+and writes ``DIR/soil_scan.json`` and ``DIR/soil_scan.png`` (both depths against s or the
+field's value, with the knife's 100 mm reach and the paper's 102.66 mm), each file whole or
+not at all.
 ``--quick``: a 1 m bin, one bed, scales 0.5 and 1 (the tests).
 """
 
@@ -33,6 +37,7 @@ import numpy as np
 
 from shovel_env._io import (
     check_output_path,
+    finite_float,
     int_at_least,
     parse_env_kwargs,
     positive_float,
@@ -48,29 +53,43 @@ PAPER_DEPTH_MM = 102.66
 MAX_SCALE = 20.0
 
 
-def scan_params(scale: float, overrides: dict[str, float] | None = None) -> Any:
-    """The env's soil set with both bond strengths times ``scale`` after the fields
-    ``overrides`` (None: none) are applied, as a :class:`soil.SoilParams`. Raises
-    ValueError for a scale outside (0, MAX_SCALE] or a bad override."""
+def scan_params(value: float, overrides: dict[str, float] | None = None,
+                field: str | None = None) -> Any:
+    """The env's soil set, after the fields ``overrides`` (None: none) are applied, with
+    both bond strengths times ``value`` (``field`` None) or with the field ``field`` set to
+    ``value``, as a :class:`soil.SoilParams`. Raises ValueError for a scale outside
+    (0, MAX_SCALE], an unknown or non-numeric field, a value the set refuses or a bad
+    override."""
     import soil
     from shovel_env.coupling import DEFAULT_SOIL_PARAMS
 
-    if not (isinstance(scale, (int, float)) and math.isfinite(scale)
-            and 0.0 < scale <= MAX_SCALE):
-        raise ValueError(f"scale = {scale!r} must be in (0, {MAX_SCALE:g}]")
     p = soil.get_params(DEFAULT_SOIL_PARAMS, **(overrides or {}))
-    return p.replace(bond_sigma_Pa=p.bond_sigma_Pa * scale, bond_tau_Pa=p.bond_tau_Pa * scale)
+    if field is None:
+        if not (isinstance(value, (int, float)) and math.isfinite(value)
+                and 0.0 < value <= MAX_SCALE):
+            raise ValueError(f"scale = {value!r} must be in (0, {MAX_SCALE:g}]")
+        return p.replace(bond_sigma_Pa=p.bond_sigma_Pa * value,
+                         bond_tau_Pa=p.bond_tau_Pa * value)
+    numeric = sorted(k for k, v in p.to_dict().items()
+                     if isinstance(v, float) and not isinstance(v, bool))
+    if field not in numeric:
+        raise ValueError(f"field = {field!r} must be a numeric soil.SoilParams field: "
+                         f"{', '.join(numeric)}")
+    try:
+        return p.replace(**{field: float(value)})
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{field} = {value!r}: {exc}") from None
 
 
 def _episode(task: tuple) -> dict[str, Any]:
-    """One (scale, bed) episode (module-level for the worker processes)."""
+    """One (value, bed) episode (module-level for the worker processes)."""
     from shovel_env import constant_run
 
-    scale, bed, forward, shaft, overrides, env_kwargs = task
+    value, bed, forward, shaft, overrides, env_kwargs, field = task
     kw = {"soil_variation": 0.0, **env_kwargs, "bed_seed": bed,
-          "soil_params": scan_params(scale, overrides)}
+          "soil_params": scan_params(value, overrides, field)}
     res = constant_run.run(forward, shaft, 0, kw)
-    res["scale"] = scale
+    res["value"] = value
     return res
 
 
@@ -81,35 +100,41 @@ def _stats(values: list[float]) -> dict[str, float]:
 
 def scan(scales: list[float], beds: int, forward_mps: float = 0.45, shaft_rpm: float = 140.0,
          overrides: dict[str, float] | None = None, env_kwargs: dict[str, Any] | None = None,
-         jobs: int = 1) -> dict[str, Any]:
-    """Run the scan (module doc) in ``jobs`` worker processes; returns the report: ``points``
-    (one per scale: ``scale``, ``bond_sigma_Pa``, ``bond_tau_Pa``, ``beds``, the per-bed
-    ``depth_mm`` and ``firm_depth_mm`` lists and their ``*_stats`` {mean, sd}, the mean
+         jobs: int = 1, field: str | None = None) -> dict[str, Any]:
+    """Run the scan (module doc) in ``jobs`` worker processes over the bond-strength scales
+    ``scales`` (``field`` None) or over those values of the field ``field``; returns the
+    report: ``points`` (one per value: ``value``, with ``field`` None also ``scale``,
+    ``bond_sigma_Pa`` and ``bond_tau_Pa``; ``beds``, the per-bed ``depth_mm`` and
+    ``firm_depth_mm`` lists and their ``*_stats`` {mean, sd}, the mean
     ``torque_step_peak_median_Nm``, ``bending_step_peak_median_Nm`` and ``bonds_broken``)
-    and ``meta``."""
+    and ``meta`` (``field``: the field scanned, None for the bond strengths)."""
     from shovel_env._pool import pool_map
 
     for s in scales:
-        scan_params(s, overrides)  # every point is checked before any episode runs
+        scan_params(s, overrides, field)  # every point is checked before any episode runs
     if not (isinstance(beds, int) and beds >= 1):
         raise ValueError(f"beds = {beds!r} must be an integer >= 1")
-    tasks = [(float(s), b, forward_mps, shaft_rpm, dict(overrides or {}), dict(env_kwargs or {}))
-             for s in scales for b in range(beds)]
+    tasks = [(float(s), b, forward_mps, shaft_rpm, dict(overrides or {}), dict(env_kwargs or {}),
+              field) for s in scales for b in range(beds)]
     t0 = time.perf_counter()
     results = []
+    name = "scale" if field is None else field
     for i, r in enumerate(pool_map(_episode, tasks, jobs)):
         results.append(r)
-        print(f"[soil_scan] {i + 1}/{len(tasks)}: scale {r['scale']:g} bed {r['bed_seed']}: "
+        print(f"[soil_scan] {i + 1}/{len(tasks)}: {name} {r['value']:g} bed {r['bed_seed']}: "
               f"depth {r['depth_mean_mm']:.1f} mm, firm {r['firm_depth_mean_mm']:.1f} mm",
               file=sys.stderr, flush=True)
     points = []
     for s in scales:
-        rs = [r for r in results if r["scale"] == float(s)]
-        p = scan_params(float(s), overrides)
+        rs = [r for r in results if r["value"] == float(s)]
+        p = scan_params(float(s), overrides, field)
         depth = [r["depth_mean_mm"] for r in rs]
         firm = [r["firm_depth_mean_mm"] for r in rs]
+        head = ({"value": float(s), "scale": float(s), "bond_sigma_Pa": p.bond_sigma_Pa,
+                 "bond_tau_Pa": p.bond_tau_Pa} if field is None
+                else {"value": float(s), field: getattr(p, field)})
         points.append({
-            "scale": float(s), "bond_sigma_Pa": p.bond_sigma_Pa, "bond_tau_Pa": p.bond_tau_Pa,
+            **head,
             "beds": [r["bed_seed"] for r in rs],
             "depth_mm": depth, "depth_mm_stats": _stats(depth),
             "firm_depth_mm": firm, "firm_depth_mm_stats": _stats(firm),
@@ -120,21 +145,23 @@ def scan(scales: list[float], beds: int, forward_mps: float = 0.45, shaft_rpm: f
             "bonds_broken": float(np.mean([r["bonds_broken"] for r in rs])),
         })
     return {"points": points, "meta": {
-        "forward_mps": forward_mps, "shaft_rpm": shaft_rpm, "n_beds": beds,
+        "field": field, "forward_mps": forward_mps, "shaft_rpm": shaft_rpm, "n_beds": beds,
         "soil_params": results[0]["soil_params"], "overrides": dict(overrides or {}),
         "env_kwargs": {k: v for k, v in (env_kwargs or {}).items()},
         "paper_depth_mm": PAPER_DEPTH_MM, "wall_s": time.perf_counter() - t0, "jobs": jobs}}
 
 
 def plot(report: dict[str, Any], path: Any) -> None:
-    """Both depths (mean and SD over the beds) against the bond-strength scale."""
+    """Both depths (mean and SD over the beds) against the bond-strength scale or the
+    scanned field's value."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     pts = report["points"]
-    s = [p["scale"] for p in pts]
+    s = [p["value"] for p in pts]
+    field = report["meta"].get("field")
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for key, label, marker in (("depth_mm_stats", "tilled depth (the env's measure)", "o"),
                                ("firm_depth_mm_stats", "firm soil's top (a ruler)", "s")):
@@ -143,11 +170,14 @@ def plot(report: dict[str, Any], path: Any) -> None:
         ax.errorbar(s, m, yerr=sd, marker=marker, capsize=3, label=label)
     ax.axhline(PAPER_DEPTH_MM, color="k", ls="--", lw=1, label="paper, field (102.66 mm)")
     ax.axhline(100.0, color="0.5", ls=":", lw=1, label="knife's reach (100 mm)")
-    ax.set_xscale("log")
-    ax.set_xticks(s, [f"{x:g}" for x in s])
-    ax.minorticks_off()
+    if field is None:
+        ax.set_xscale("log")
+        ax.set_xticks(s, [f"{x:g}" for x in s])
+        ax.minorticks_off()
+        ax.set_xlabel("both bond strengths / Table 3's")
+    else:
+        ax.set_xlabel(f"soil field {field}")
     ax.invert_yaxis()
-    ax.set_xlabel("both bond strengths / Table 3's")
     ax.set_ylabel("depth below the surface (mm)")
     m = report["meta"]
     extra = ", ".join(f"{k}={v:g}" for k, v in m["overrides"].items())
@@ -168,7 +198,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--scales", type=positive_float, nargs="+", default=None,
                     help=f"bond-strength scales ({' '.join(f'{s:g}' for s in DEFAULT_SCALES)})")
-    ap.add_argument("--beds", type=int_at_least(1), default=None, help="beds per scale (6)")
+    ap.add_argument("--field", default=None,
+                    help="scan this soil.SoilParams field instead (with --values)")
+    ap.add_argument("--values", type=finite_float, nargs="+", default=None,
+                    help="--field's values")
+    ap.add_argument("--beds", type=int_at_least(1), default=None, help="beds per point (6)")
     ap.add_argument("--jobs", type=int_at_least(1), default=1, help="worker processes (1)")
     ap.add_argument("--forward", type=positive_float, default=0.45, help="m/s (0.45)")
     ap.add_argument("--shaft", type=positive_float, default=140.0, help="r/min (140)")
@@ -178,7 +212,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="other env arguments for every episode")
     ap.add_argument("--quick", action="store_true", help="1 m bin, one bed, scales 0.5 and 1")
     a = ap.parse_args(argv)
-    scales = a.scales or ([0.5, 1.0] if a.quick else list(DEFAULT_SCALES))
+    if (a.field is None) != (a.values is None):
+        ap.error("--field and --values go together")
+    if a.field is not None and a.scales is not None:
+        ap.error("--scales scans the bond strengths; with --field give --values")
+    scales = a.values or a.scales or ([0.5, 1.0] if a.quick else list(DEFAULT_SCALES))
     beds = a.beds or (1 if a.quick else 6)
     env_kwargs = parse_env_kwargs(ap, a.env_kwargs)
     for k in ("soil_params", "bed_seed", "soil_variation"):
@@ -189,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         overrides = number_items(a.param, "--param", "FIELD")
         for s in scales:
-            scan_params(s, overrides)
+            scan_params(s, overrides, a.field)
         out = check_output_path(a.out, "--out", is_dir=True)
         from shovel_env.env import ShovelSoilEnv
 
@@ -197,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
             a.forward, a.shaft)
     except (TypeError, ValueError) as exc:
         ap.error(str(exc))
-    report = scan(scales, beds, a.forward, a.shaft, overrides, env_kwargs, a.jobs)
+    report = scan(scales, beds, a.forward, a.shaft, overrides, env_kwargs, a.jobs, a.field)
     report["meta"]["command"] = "python -m shovel_env.soil_scan " + " ".join(
         sys.argv[1:] if argv is None else argv)
     plot(report, out / "soil_scan.png")

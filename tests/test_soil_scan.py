@@ -33,6 +33,25 @@ def test_quick_scan_writes_a_consistent_report(tmp_path):
     assert pts[0]["bonds_broken"] > pts[1]["bonds_broken"]
 
 
+def test_quick_scan_of_another_field(tmp_path):
+    """--field scans one soil field: each point carries the field's value, the bond
+    strengths stay Table 3's."""
+    out = tmp_path / "scan"
+    assert soil_scan.main(["--out", str(out), "--quick", "--field", "restitution_soil",
+                           "--values", "0.2", "0.5"]) == 0
+    rep = json.loads((out / "soil_scan.json").read_text())
+    assert rep["meta"]["field"] == "restitution_soil"
+    assert [(p["value"], p["restitution_soil"]) for p in rep["points"]] == [(0.2, 0.2),
+                                                                            (0.5, 0.5)]
+    assert all("bond_sigma_Pa" not in p for p in rep["points"])
+    for p in rep["points"]:
+        assert 50.0 < p["depth_mm"][0] <= 216.0 and 20.0 < p["firm_depth_mm"][0] <= 216.0
+    # 0.5 is Table 3's own restitution: the point equals the bond scan's scale 1 exactly
+    # (the same parameters, bed and seed give the same episode)
+    ref = json.loads(json.dumps(soil_scan.scan([1.0], 1, env_kwargs={"bin_length_m": 1.0})))
+    assert rep["points"][1]["depth_mm"] == ref["points"][0]["depth_mm"]
+
+
 def test_scan_params_scales_after_the_overrides():
     p = soil_scan.scan_params(2.0, {"bond_sigma_Pa": 1e5})
     assert p.bond_sigma_Pa == 2e5 and p.bond_tau_Pa == 2 * 8.64e4
@@ -43,7 +62,13 @@ def test_scan_params_scales_after_the_overrides():
 
 @pytest.mark.parametrize("argv", [["--scales", "0"], ["--scales", "50"], ["--beds", "0"],
                                   ["--param", "no_such_field=1"], ["--shaft", "500"],
-                                  ["--env-kwargs", "bed_seed=3"]])
+                                  ["--env-kwargs", "bed_seed=3"],
+                                  ["--field", "friction_soil"], ["--values", "1"],
+                                  ["--field", "name", "--values", "1"],
+                                  ["--field", "no_such_field", "--values", "1"],
+                                  ["--field", "friction_soil", "--values", "3"],
+                                  ["--scales", "1", "--field", "friction_soil", "--values",
+                                   "1"]])
 def test_bad_flags(argv, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         soil_scan.main(["--out", str(tmp_path / "x"), *argv])
