@@ -35,6 +35,7 @@ from agents.policies import (
 )
 from shovel_env._io import (
     check_output_path,
+    finite_float,
     int_at_least,
     parse_env_kwargs,
     save_figure,
@@ -278,8 +279,8 @@ def plot_learning_curve(eval_log_dir: str | Path, path: Path) -> Path | None:
 def _episode_task(task: tuple) -> tuple[str, int, dict[str, Any]]:
     """Worker: one episode of the named default policy (policies are rebuilt here: a
     loaded SB3 model does not travel between processes)."""
-    model, sweep_csv, name, env_kwargs, seed = task
-    pol = next(p for p in default_policies(model, sweep_csv) if p.name == name)
+    model, sweep_csv, name, env_kwargs, seed, constants = task
+    pol = next(p for p in default_policies(model, sweep_csv, constants) if p.name == name)
     env = gym.make("ShovelSoil-v0", **env_kwargs)
     try:
         return name, seed, run_episode(env, pol, seed)
@@ -295,13 +296,17 @@ def evaluate_parallel(
     episodes: int,
     seed0: int = EVAL_SEED0,
     jobs: int = 2,
+    constants: list[tuple[float, float]] | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """:func:`evaluate` of the named :func:`default_policies` in ``jobs`` processes.
+    """:func:`evaluate` of the named :func:`default_policies` (with the extra ``constants``)
+    in ``jobs`` processes.
 
     Every (policy, seed) episode is an independent task; the summaries equal those of a
     serial run (episodes are deterministic given the seed).
     """
-    tasks = [(model, sweep_csv, n, env_kwargs, seed0 + k) for k in range(episodes) for n in names]
+    cs = [(float(v), float(n)) for v, n in constants or []]
+    tasks = [(model, sweep_csv, n, env_kwargs, seed0 + k, cs) for k in range(episodes)
+             for n in names]
     eps: dict[str, dict[int, dict]] = {n: {} for n in names}
     for name, seed, ep in pool_map(_episode_task, tasks, jobs):
         eps[name][seed] = ep
@@ -309,8 +314,11 @@ def evaluate_parallel(
     return {n: summarise([eps[n][s] for s in sorted(eps[n])]) for n in names}
 
 
-def default_policies(model: str | None, sweep_csv: str | None) -> list[Any]:
-    """PPO (if a model is given), the paper's constants, the sweep's best, feedback, random."""
+def default_policies(model: str | None, sweep_csv: str | None,
+                     constants: list[tuple[float, float]] | None = None) -> list[Any]:
+    """PPO (if a model is given), the paper's constants, the sweep's best, feedback, random,
+    and a :class:`ConstantPolicy` for each (forward m/s, shaft r/min) of ``constants``
+    (named ``constant V m/s N r/min``)."""
     pols: list[Any] = []
     if model:
         vn = Path(model).with_name("vecnormalize.pkl")
@@ -322,6 +330,7 @@ def default_policies(model: str | None, sweep_csv: str | None) -> list[Any]:
             pols.append(best)
     pols.append(LoadFeedbackPolicy())
     pols.append(RandomPolicy())
+    pols.extend(ConstantPolicy(v, n) for v, n in constants or [])
     return pols
 
 
@@ -340,7 +349,15 @@ def main(argv: list[str] | None = None) -> None:
                     help="worker processes for the episodes")
     ap.add_argument("--only", nargs="*", default=None,
                     help="keep the policies whose names contain one of these strings")
+    ap.add_argument("--constant", nargs="+", type=finite_float, default=None,
+                    metavar="V N", help="extra constant policies: pairs of forward speed "
+                    "(m/s) and shaft speed (r/min), e.g. --constant 0.45 65 0.45 100")
     args = ap.parse_args(argv)
+    constants: list[tuple[float, float]] = []
+    if args.constant is not None:
+        if len(args.constant) % 2:
+            ap.error(f"--constant {args.constant}: give pairs of forward speed and shaft speed")
+        constants = list(zip(args.constant[::2], args.constant[1::2], strict=True))
     kw = parse_env_kwargs(ap, args.env_kwargs)
     if args.backend:
         kw["backend"] = args.backend
@@ -352,17 +369,20 @@ def main(argv: list[str] | None = None) -> None:
             check_output_path(args.json, "--json")
         if args.plots:
             check_output_path(args.plots, "--plots", is_dir=True)
-        gym.make("ShovelSoil-v0", **kw).close()
+        probe = gym.make("ShovelSoil-v0", **kw)
+        for v, n in constants:
+            probe.unwrapped.check_setpoints(v, n)
+        probe.close()
     except (TypeError, ValueError) as exc:
         ap.error(str(exc))
-    pols = default_policies(args.model, args.sweep_csv)
+    pols = default_policies(args.model, args.sweep_csv, constants)
     if args.only:
         pols = [p for p in pols if any(s in p.name for s in args.only)]
         if not pols:
             raise SystemExit(f"--only {args.only}: no policy name contains any of these")
     if args.jobs > 1:
         res = evaluate_parallel(args.model, args.sweep_csv, [p.name for p in pols], kw,
-                                args.episodes, args.seed, args.jobs)
+                                args.episodes, args.seed, args.jobs, constants)
     else:
         res = evaluate(pols, kw, args.episodes, args.seed)
     print(format_table(res))

@@ -65,6 +65,29 @@ def test_parallel_sweep_and_evaluation_equal_serial(tmp_path: Path) -> None:
     assert one == two
 
 
+def test_evaluate_cli_extra_constants(tmp_path: Path) -> None:
+    """--constant V N adds constant policies; serial and two workers agree; the paper's
+    optimum given as a constant returns what its baseline does (the same seeded episodes);
+    an odd count or a speed out of range is a usage error."""
+    from agents.evaluate import main
+
+    out = {}
+    for jobs in ("1", "2"):
+        out[jobs] = tmp_path / f"e{jobs}.json"
+        main(["--backend", "regression", "--episodes", "2", "--jobs", jobs, "--json",
+              str(out[jobs]), "--constant", "0.45", "140", "0.45", "65", "--only",
+              "constant", "regression optimum"])
+    one, two = (json.loads(out[j].read_text())["results"] for j in ("1", "2"))
+    assert one == two
+    assert set(one) == {"constant 0.45 m/s 140 r/min", "constant 0.45 m/s 65 r/min",
+                        "regression optimum 0.45 m/s 140 r/min"}
+    assert (one["constant 0.45 m/s 140 r/min"]["return_mean"]
+            == one["regression optimum 0.45 m/s 140 r/min"]["return_mean"])
+    for bad in (["--constant", "0.45"], ["--constant", "0.45", "500"]):
+        with pytest.raises(SystemExit):
+            main(["--backend", "regression", "--episodes", "1", *bad])
+
+
 def test_baselines_and_evaluation_structure() -> None:
     pols = [ConstantPolicy(0.45, 140), LoadFeedbackPolicy(), RandomPolicy(0)]
     res = evaluate(pols, dict(backend="regression"), episodes=3, progress=False)
