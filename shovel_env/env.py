@@ -30,6 +30,11 @@ W_BENDING = 0.5
 W_TIME_PER_S = 0.5
 W_PROGRESS_PER_M = 10.0
 W_UNTILLED = 0.25
+#: The default weights by reward term, as ``reward_weights`` overrides them.
+DEFAULT_REWARD_WEIGHTS = {"torque": W_TORQUE, "bending": W_BENDING, "time": W_TIME_PER_S,
+                          "progress": W_PROGRESS_PER_M, "untilled": W_UNTILLED}
+#: The largest weight ``reward_weights`` accepts.
+MAX_REWARD_WEIGHT = 1000.0
 #: Tilled depth below which soil counts as untilled, m (the machine's 90-120 mm range).
 MIN_TILLED_DEPTH_M = 0.090
 #: Untilled area normalisation: a 10 mm shortfall over 100 mm of travel, m^2.
@@ -149,7 +154,9 @@ class ShovelSoilEnv(gym.Env):
     ``loose_displacement_m`` (None: a particle counts as tilled once it has moved one radius
     from its bed position or lost half its bonds; a number: that displacement in m),
     ``control_dt_s`` (0.1), ``multibody_dt_s`` (0.001), ``render_mode`` (None,
-    ``"rgb_array"`` or ``"human"``).
+    ``"rgb_array"`` or ``"human"``), ``reward_weights`` (None: the weights above; a dict
+    of some of ``torque``, ``bending``, ``time``, ``progress``, ``untilled`` to numbers in
+    [0, 1000] replaces those, e.g. ``{"untilled": 0.5}``).
 
     **Version history**: v0, first release.
     """
@@ -181,8 +188,12 @@ class ShovelSoilEnv(gym.Env):
         control_dt_s: float = 0.1,
         multibody_dt_s: float = 1e-3,
         render_mode: str | None = None,
+        reward_weights: dict[str, float] | None = None,
     ) -> None:
         super().__init__()
+        #: The weight of each reward term (DEFAULT_REWARD_WEIGHTS with ``reward_weights``'
+        #: entries in place).
+        self.reward_weights = _check_reward_weights(reward_weights)
         if backend not in ("dem", "regression"):
             raise ValueError(f"backend = {backend!r} is unknown; allowed: 'dem', 'regression'")
         if shovel_shape not in SHAPES:
@@ -398,12 +409,13 @@ class ShovelSoilEnv(gym.Env):
         short = np.clip(MIN_TILLED_DEPTH_M - rec.depth_done_m, 0.0, None)
         untilled_area = float(short.sum() * COLUMN_WIDTH_M)
         self._untilled_area = untilled_area
+        w = self.reward_weights
         return {
-            "torque": -W_TORQUE * self._loads[1] / LOAD_SCALE_NM,
-            "bending": -W_BENDING * self._loads[3] / LOAD_SCALE_NM,
-            "time": -W_TIME_PER_S * self.steps.control_dt_s,
-            "progress": W_PROGRESS_PER_M * (rec.x_m - x0),
-            "untilled": -W_UNTILLED * untilled_area / UNTILLED_AREA_SCALE_M2,
+            "torque": -w["torque"] * self._loads[1] / LOAD_SCALE_NM,
+            "bending": -w["bending"] * self._loads[3] / LOAD_SCALE_NM,
+            "time": -w["time"] * self.steps.control_dt_s,
+            "progress": w["progress"] * (rec.x_m - x0),
+            "untilled": -w["untilled"] * untilled_area / UNTILLED_AREA_SCALE_M2,
         }
 
     def _info(
@@ -454,6 +466,27 @@ class ShovelSoilEnv(gym.Env):
 
 
 REWARD_TERMS = ("torque", "bending", "time", "progress", "untilled")
+
+
+def _check_reward_weights(weights: dict[str, float] | None) -> dict[str, float]:
+    """DEFAULT_REWARD_WEIGHTS with the entries of ``weights`` (None: none) in place; a
+    non-dict, an unknown term or a weight that is not a number in [0, MAX_REWARD_WEIGHT]
+    raises ValueError naming ``reward_weights``."""
+    out = dict(DEFAULT_REWARD_WEIGHTS)
+    if weights is None:
+        return out
+    if not isinstance(weights, dict):
+        raise ValueError(f"reward_weights = {weights!r} must be a dict of term -> weight "
+                         f"(terms: {', '.join(REWARD_TERMS)}) or None")
+    for k, v in weights.items():
+        if k not in out:
+            raise ValueError(f"reward_weights: {k!r} is not a reward term; allowed: "
+                             f"{', '.join(REWARD_TERMS)}")
+        if not (is_real(v) and math.isfinite(v) and 0.0 <= v <= MAX_REWARD_WEIGHT):
+            raise ValueError(f"reward_weights[{k!r}] = {v!r} must be a number in "
+                             f"[0, {MAX_REWARD_WEIGHT:g}]")
+        out[k] = float(v)
+    return out
 
 
 def _check_range_pair(

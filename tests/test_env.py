@@ -198,6 +198,31 @@ def test_reward_terms_sum_and_info_is_stable(kwargs: dict) -> None:
         assert r == pytest.approx(sum(info[f"reward_{t}"] for t in REWARD_TERMS), abs=1e-12)
 
 
+def test_reward_weights_scale_their_terms() -> None:
+    """reward_weights replaces the named weights only: on the same seeded episode each term
+    is the default one times new weight / default weight (the terms are linear in their
+    weights, so exact up to one rounding), and the reward is still their sum."""
+    from shovel_env.env import DEFAULT_REWARD_WEIGHTS
+
+    new = {"untilled": 1.0, "torque": 0.0}
+    a = gym.make("ShovelSoil-v0", **REG)
+    b = gym.make("ShovelSoil-v0", **REG, reward_weights=new)
+    assert b.unwrapped.reward_weights == {**DEFAULT_REWARD_WEIGHTS, **new}
+    a.reset(seed=3)
+    b.reset(seed=3)
+    untilled = 0.0
+    for _ in range(60):  # 415 mm bites: the envelope leaves untilled soil
+        act = _constant(a, 0.45, 65)
+        _, ra, *_, ia = a.step(act)
+        _, rb, *_, ib = b.step(act)
+        for t in REWARD_TERMS:
+            scale = b.unwrapped.reward_weights[t] / DEFAULT_REWARD_WEIGHTS[t]
+            assert ib[f"reward_{t}"] == pytest.approx(scale * ia[f"reward_{t}"], abs=1e-12)
+        assert rb == pytest.approx(sum(ib[f"reward_{t}"] for t in REWARD_TERMS), abs=1e-12)
+        untilled += ia["reward_untilled"]
+    assert untilled < 0.0  # the scaled term was exercised
+
+
 def test_regression_loads_are_the_equations_own() -> None:
     from shovel_env.regression import peak_bending_Nm, peak_torque_Nm
 
@@ -260,6 +285,11 @@ def test_bad_actions() -> None:
         (dict(end_wall="x"), "end_wall"),
         (dict(dem_dt_s=-1), "dem_dt_s"),
         (dict(loose_displacement_m=-1), "loose_displacement_m"),
+        (dict(reward_weights={"speed": 1.0}), "reward_weights"),
+        (dict(reward_weights={"untilled": -0.1}), "reward_weights"),
+        (dict(reward_weights={"untilled": float("nan")}), "reward_weights"),
+        (dict(reward_weights={"untilled": "1"}), "reward_weights"),
+        (dict(reward_weights=[("untilled", 1.0)]), "reward_weights"),
     ],
 )
 def test_bad_kwargs(kwargs: dict, fragment: str) -> None:
