@@ -34,6 +34,7 @@ import numpy as np
 
 from . import coupling
 from ._io import atomic_write, check_output_path, finite_float, int_at_least, positive_float
+from .constant_run import params_changed
 from .linkage import Linkage
 
 #: The env's soil (the plane model's default set).
@@ -306,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
                       linkage_kwargs=env.unwrapped.sim.linkage_kwargs)
     report = {"forward_mps": a.forward, "shaft_rpm": a.shaft, "bin_length_m": length,
               "bin_depth_m": depth, "measured_from_m": lo, "measured_to_m": hi,
-              "seeds": a.seed, "soil": SOIL, "soil_params_changed": params,
+              "seeds": a.seed, "soil": SOIL,
+              "soil_params_changed": params_changed(soil.get_params(SOIL, **params)),
               "sim_time_s": len(traj["poses"]) * traj["dt_s"],
               "runs": [], "summary": {}}
     for seed in a.seed:
