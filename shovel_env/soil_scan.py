@@ -98,11 +98,12 @@ def _stats(values: list[float]) -> dict[str, float]:
     return {"mean": float(x.mean()), "sd": float(x.std(ddof=1)) if x.size > 1 else float("nan")}
 
 
-def scan(scales: list[float], beds: int, forward_mps: float = 0.45, shaft_rpm: float = 140.0,
+def scan(values: list[float], beds: int, forward_mps: float = 0.45, shaft_rpm: float = 140.0,
          overrides: dict[str, float] | None = None, env_kwargs: dict[str, Any] | None = None,
          jobs: int = 1, field: str | None = None) -> dict[str, Any]:
     """Run the scan (module doc) in ``jobs`` worker processes over the bond-strength scales
-    ``scales`` (``field`` None) or over those values of the field ``field``; returns the
+    ``values`` (``field`` None) or over those values of the field ``field`` (distinct
+    values); returns the
     report: ``points`` (one per value: ``value``, with ``field`` None also ``scale``,
     ``bond_sigma_Pa`` and ``bond_tau_Pa``; ``beds``, the per-bed ``depth_mm`` and
     ``firm_depth_mm`` lists and their ``*_stats`` {mean, sd}, the mean
@@ -110,12 +111,14 @@ def scan(scales: list[float], beds: int, forward_mps: float = 0.45, shaft_rpm: f
     and ``meta`` (``field``: the field scanned, None for the bond strengths)."""
     from shovel_env._pool import pool_map
 
-    for s in scales:
+    for s in values:
         scan_params(s, overrides, field)  # every point is checked before any episode runs
+    if len({float(s) for s in values}) != len(values):
+        raise ValueError(f"values = {list(values)!r} must be distinct")
     if not (isinstance(beds, int) and beds >= 1):
         raise ValueError(f"beds = {beds!r} must be an integer >= 1")
     tasks = [(float(s), b, forward_mps, shaft_rpm, dict(overrides or {}), dict(env_kwargs or {}),
-              field) for s in scales for b in range(beds)]
+              field) for s in values for b in range(beds)]
     t0 = time.perf_counter()
     results = []
     name = "scale" if field is None else field
@@ -125,7 +128,7 @@ def scan(scales: list[float], beds: int, forward_mps: float = 0.45, shaft_rpm: f
               f"depth {r['depth_mean_mm']:.1f} mm, firm {r['firm_depth_mean_mm']:.1f} mm",
               file=sys.stderr, flush=True)
     points = []
-    for s in scales:
+    for s in values:
         rs = [r for r in results if r["value"] == float(s)]
         p = scan_params(float(s), overrides, field)
         depth = [r["depth_mean_mm"] for r in rs]
@@ -228,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides = number_items(a.param, "--param", "FIELD")
         for s in scales:
             scan_params(s, overrides, a.field)
+        if len(set(scales)) != len(scales):
+            raise ValueError(f"--scales / --values {scales}: the values must be distinct")
         out = check_output_path(a.out, "--out", is_dir=True)
         from shovel_env.env import ShovelSoilEnv
 

@@ -68,7 +68,7 @@ def test_scan_params_scales_after_the_overrides():
                                   ["--field", "no_such_field", "--values", "1"],
                                   ["--field", "friction_soil", "--values", "3"],
                                   ["--scales", "1", "--field", "friction_soil", "--values",
-                                   "1"]])
+                                   "1"], ["--scales", "1", "1"]])
 def test_bad_flags(argv, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         soil_scan.main(["--out", str(tmp_path / "x"), *argv])
