@@ -1213,8 +1213,12 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             )
     d = report["tillage"]["depth"]
     fd = report["tillage"].get("firm_depth", {}).get("ours")  # absent before session 13
-    firm = (f"lies deeper still ({fd:.0f} mm, the table's firm_depth)" if fd is not None
-            else "lies as deep (constant_run's firm_depth)")
+    if fd is None:
+        firm = "lies as deep (constant_run's firm_depth)"
+    else:
+        how = ("deeper still" if d["ours"] is None or fd > d["ours"] + 2 else
+               "as deep" if fd >= d["ours"] - 2 else "shallower, but below the paper's")
+        firm = f"lies {how} ({fd:.0f} mm, the table's firm_depth)"
     if d["ours"] is not None and abs(d["ours"] - d["field"]) > 10:
         out.append(
             f"- depth: ours {d['ours']:.0f} mm vs 102.66 mm. The env's depth is the deepest "
