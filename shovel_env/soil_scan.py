@@ -81,6 +81,16 @@ def scan_params(value: float, overrides: dict[str, float] | None = None,
         raise ValueError(f"{field} = {value!r}: {exc}") from None
 
 
+def check_points(values: list[float], overrides: dict[str, float] | None = None,
+                 field: str | None = None) -> None:
+    """Raise ValueError unless every value makes a soil set (:func:`scan_params`) and the
+    values are distinct (a repeated one would count its beds twice)."""
+    for v in values:
+        scan_params(v, overrides, field)
+    if len({float(v) for v in values}) != len(values):
+        raise ValueError(f"values = {list(values)!r} must be distinct")
+
+
 def _episode(task: tuple) -> dict[str, Any]:
     """One (value, bed) episode (module-level for the worker processes)."""
     from shovel_env import constant_run
@@ -111,10 +121,7 @@ def scan(values: list[float], beds: int, forward_mps: float = 0.45, shaft_rpm: f
     and ``meta`` (``field``: the field scanned, None for the bond strengths)."""
     from shovel_env._pool import pool_map
 
-    for s in values:
-        scan_params(s, overrides, field)  # every point is checked before any episode runs
-    if len({float(s) for s in values}) != len(values):
-        raise ValueError(f"values = {list(values)!r} must be distinct")
+    check_points(values, overrides, field)  # every point, before any episode runs
     if not (isinstance(beds, int) and beds >= 1):
         raise ValueError(f"beds = {beds!r} must be an integer >= 1")
     tasks = [(float(s), b, forward_mps, shaft_rpm, dict(overrides or {}), dict(env_kwargs or {}),
@@ -229,10 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         env_kwargs.setdefault("bin_length_m", 1.0)
     try:
         overrides = number_items(a.param, "--param", "FIELD")
-        for s in scales:
-            scan_params(s, overrides, a.field)
-        if len(set(scales)) != len(scales):
-            raise ValueError(f"--scales / --values {scales}: the values must be distinct")
+        check_points(scales, overrides, a.field)
         out = check_output_path(a.out, "--out", is_dir=True)
         from shovel_env.env import ShovelSoilEnv
 
