@@ -2,7 +2,9 @@
 
     python train.py                       # the default: DEM backend, a short laptop run
     python train.py --backend regression --config agents/hyperparams/ppo_regression.yml
-    python train.py --timesteps 200000 --n-envs 2 --out runs/ppo_long   # headline setting
+    python train.py --backend dem --timesteps 49152 --n-envs 2 --seed 1 \
+        --out runs/ppo_dem_pretrain --env-kwargs bin_length_m=1.5 \
+        --eval-freq 2048 --eval-episodes 0   # the committed policy's recipe
 
 Flags: ``--backend``, ``--timesteps``, ``--n-envs``, ``--seed``, ``--out``,
 ``--env-kwargs key=value ...``, ``--config FILE`` (rl-baselines3-zoo YAML, keyed by env id),

@@ -2,9 +2,9 @@
 #   python -m rl_zoo3.train --algo ppo --env ShovelSoil-v0 --gym-packages shovel_env \
 #       --conf-file agents/hyperparams/ppo.yml
 # train.py reads the same file. The default budget is small: 2048 steps on 1.5 m bins took
-# 250 s of training on a 2-core machine (8.2 env steps/s with two workers), the whole
-# `python train.py` 5 min 39 s. The committed policy (agents/pretrained) is this file with
-# --timesteps 12288 (1271 s).
+# 34 s of training on a 2-core machine in session 12 (60.8 env steps/s with two workers), the
+# whole `python train.py` 55 s. The committed policy (agents/pretrained) is this file with
+# --timesteps 49152 --seed 1 (880 s; agents/pretrained/config.json).
 ShovelSoil-v0:
   n_envs: 2
   n_timesteps: !!float 2048
