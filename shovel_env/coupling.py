@@ -61,6 +61,8 @@ DEFAULT_SOIL_PARAMS = "paper_table3"
 RETIRE_CLEARANCE_M = 0.25
 #: Soil columns (along x) in which the tilled depth is tracked, m.
 COLUMN_WIDTH_M = 0.01
+#: Round-off tolerance on column counts, in columns.
+_COLUMN_TOL = 1e-9
 #: A particle counts as loosened (tilled) once it has moved this many radii from its bed
 #: position or lost at least half of its bonds.
 LOOSE_DISPLACEMENT_RADII = 1.0
@@ -156,7 +158,9 @@ class _Tillage:
     """
 
     def __init__(self, bin_length_m: float, rear_reach_m: float) -> None:
-        self.n = int(math.ceil(bin_length_m / COLUMN_WIDTH_M))
+        # The tolerance keeps round-off from adding a column past the bin's end (1.11 / 0.01
+        # is 111.00000000000001 in floating point), which no soil could fill.
+        self.n = int(math.ceil(bin_length_m / COLUMN_WIDTH_M - _COLUMN_TOL))
         self.depth_m = np.zeros(self.n)
         self.rear_reach_m = rear_reach_m
         self.n_done = 0
@@ -164,7 +168,7 @@ class _Tillage:
     def finalise(self, x_shaft_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Mark the columns behind the knife's reach as done; returns (indices, depths)."""
         limit = x_shaft_m - self.rear_reach_m
-        upto = int(np.clip(math.floor(limit / COLUMN_WIDTH_M), 0, self.n))
+        upto = int(np.clip(math.floor(limit / COLUMN_WIDTH_M + _COLUMN_TOL), 0, self.n))
         idx = np.arange(self.n_done, max(upto, self.n_done))
         self.n_done = max(upto, self.n_done)
         return idx, self.depth_m[idx].copy()
@@ -192,6 +196,11 @@ class _Backend:
         #: Extreme x reach of the knife tip relative to A over a crank turn, m.
         self.tip_reach_m = (float(tip_rel[:, 0].min()), float(tip_rel[:, 0].max()))
         self.tillage = _Tillage(self.bin_length_m, -self.tip_reach_m[0])
+
+    def crank_speed_rpm(self) -> float:
+        """The crank's actual speed relative to the carriage, r/min: here the drive's (the
+        closed-form kinematics follow it exactly); the DEM backend reads the linkage."""
+        return float(self.drive.shaft_rpm)
 
     def tool_reach_beyond_ends_m(self) -> float:
         """How far the soil tool (knife and bar, from C to the tip) reaches beyond the bin's
@@ -463,6 +472,11 @@ class DemBackend(_Backend):
         self.link = Linkage(**self.linkage_kwargs, x0_m=self.x_start_m)
         self.tillage = _Tillage(self.bin_length_m, -self.tip_reach_m[0])
         self._bonds0 = self.sim.n_bonds_intact
+
+    def crank_speed_rpm(self) -> float:
+        """The crank's actual speed relative to the carriage, r/min (pymunk's): it falls
+        below the drive's speed while the shaft motor is at its torque limit."""
+        return float(self.link.crank_speed_rpm)
 
     def control_step(self, forward_set: float, shaft_set: float) -> StepRecord:
         """Advance one control step at the given set-points (m/s, r/min)."""

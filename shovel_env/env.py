@@ -83,8 +83,9 @@ class ShovelSoilEnv(gym.Env):
     ===  ================  ====================================================  ==========
     0    sin_crank         sine of the crank angle                               [-1, 1]
     1    cos_crank         cosine of the crank angle                             [-1, 1]
-    2    forward_speed     actual forward speed / range maximum                  [0, 2]
-    3    shaft_speed       actual shaft speed / range maximum                    [0, 2]
+    2    forward_speed     drive's forward speed / range maximum                 [0, 2]
+    3    shaft_speed       drive's shaft speed / range maximum (info's           [0, 2]
+                           ``crank_speed_rpm`` is the crank's own)
     4    forward_setpoint  commanded forward speed / range maximum               [0, 2]
     5    shaft_setpoint    commanded shaft speed / range maximum                 [0, 2]
     6    torque_mean       last step's mean abs. shaft torque / 100 N m          [-50, 50]
@@ -260,12 +261,17 @@ class ShovelSoilEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     def action_to_setpoints(self, action: np.ndarray) -> tuple[float, float]:
-        """Map an action in [-1, 1]^2 to (forward m/s, shaft r/min); a non-finite action or
-        one of another shape raises ValueError."""
-        a = np.asarray(action, dtype=np.float64)
+        """Map an action in [-1, 1]^2 to (forward m/s, shaft r/min), as :meth:`step` does:
+        values outside [-1, 1] are clipped; an action that is not two finite real numbers
+        (NaN, inf, another shape, booleans, strings) raises ValueError."""
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(f"action = {action!r} has dtype {raw.dtype}; expected two real "
+                             "numbers in [-1, 1]")
+        a = raw.astype(np.float64)
         if a.shape != (2,) or not np.isfinite(a).all():
             raise ValueError(f"action = {action!r} must be two finite numbers")
-        a = (a + 1.0) * 0.5
+        a = (np.clip(a, -1.0, 1.0) + 1.0) * 0.5
         f = self.forward_range[0] + a[0] * (self.forward_range[1] - self.forward_range[0])
         n = self.shaft_range[0] + a[1] * (self.shaft_range[1] - self.shaft_range[0])
         return float(f), float(n)
@@ -341,6 +347,9 @@ class ShovelSoilEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; ``seed`` seeds ``self.np_random``, which draws the soil field."""
         super().reset(seed=seed)
+        # A reset that fails (a DEM step above this bed's stability limit) leaves no
+        # episode to step on.
+        self._started = False
         if isinstance(self.sim, DemBackend):
             if self.soil_variation > 0.0:
                 rng = np.random.default_rng(int(self.np_random.integers(0, 2**63 - 1)))
@@ -401,8 +410,12 @@ class ShovelSoilEnv(gym.Env):
                 float(m_abs.max()),
             )
         else:
-            # The equations' own (peak, signed) values: mean and peak are the same number.
-            t, m = float(rec.torque_Nm[-1]), float(rec.bending_Nm[-1])
+            # The equations' own (peak, signed) values while the knife is over the bin, from
+            # the step's last sub-step over it (0 if none was: the backend records 0 for the
+            # sub-steps off the bin); mean and peak are the same number.
+            on = np.flatnonzero((rec.torque_Nm != 0.0) | (rec.bending_Nm != 0.0))
+            k = int(on[-1]) if on.size else -1
+            t, m = float(rec.torque_Nm[k]), float(rec.bending_Nm[k])
             self._loads = (t, t, m, m)
         if len(rec.depth_done_m):
             self._depth_m = float(rec.depth_done_m.mean())
@@ -430,6 +443,7 @@ class ShovelSoilEnv(gym.Env):
             "bending_moment_peak_Nm": float(self._loads[3]),
             "forward_speed_mps": float(v),
             "shaft_speed_rpm": float(n),
+            "crank_speed_rpm": float(sim.crank_speed_rpm()),
             "depth_mm": float(self._depth_m * 1e3),
             "pitch_mm": float(v * 60.0 / n * 1e3) if n > 0 else 0.0,
             "power_W": float(rec.power_W.mean()) if rec is not None else 0.0,

@@ -26,15 +26,24 @@ def main(argv: list[str] | None = None) -> Path:
     from shovel_env._io import check_output_path, int_at_least, parse_env_kwargs
 
     ap = argparse.ArgumentParser(description="record an episode to GIF or MP4")
-    ap.add_argument("--out", type=Path, default=Path("episode.gif"))
-    ap.add_argument("--policy", default="constant")
-    ap.add_argument("--forward-mps", type=float, default=0.45)
-    ap.add_argument("--shaft-rpm", type=float, default=140.0)
-    ap.add_argument("--backend", default="dem", choices=["dem", "regression"])
-    ap.add_argument("--max-steps", type=int_at_least(1), default=200)
-    ap.add_argument("--seed", type=int_at_least(0), default=0)
-    ap.add_argument("--fps", type=int_at_least(1), default=10)
-    ap.add_argument("--env-kwargs", nargs="*", default=None)
+    ap.add_argument("--out", type=Path, default=Path("episode.gif"),
+                    help="the .gif or .mp4 to write (episode.gif)")
+    ap.add_argument("--policy", default="constant",
+                    help="constant, random, feedback, or an SB3 model zip (constant)")
+    ap.add_argument("--forward-mps", type=float, default=0.45,
+                    help="the constant policy's forward speed, m/s (0.45)")
+    ap.add_argument("--shaft-rpm", type=float, default=140.0,
+                    help="the constant policy's shaft speed, r/min (140)")
+    ap.add_argument("--backend", default="dem", choices=["dem", "regression"],
+                    help="the env's backend (dem)")
+    ap.add_argument("--max-steps", type=int_at_least(1), default=200,
+                    help="control steps at most, 0.1 s each (200)")
+    ap.add_argument("--seed", type=int_at_least(0), default=0,
+                    help="the reset seed (0)")
+    ap.add_argument("--fps", type=int_at_least(1), default=10,
+                    help="frames per second of the file (10: real time)")
+    ap.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY=VALUE",
+                    help="other gym.make arguments")
     args = ap.parse_args(argv)
     if args.out.suffix.lower() not in (".gif", ".mp4"):
         raise SystemExit(f"--out {args.out}: the suffix must be .gif or .mp4")

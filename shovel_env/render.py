@@ -59,7 +59,8 @@ class Renderer:
         ax.clear()
         p = self._linkage_points()
         x_a = p["A"][0]
-        if hasattr(sim, "sim"):
+        # the DEM backend builds its soil at the first reset: before it, a plain band
+        if getattr(sim, "sim", None) is not None:
             xy = sim.sim.positions_m
             dmg = sim.sim.bond_damage
             near = np.abs(xy[:, 0] - x_a) < 1.2

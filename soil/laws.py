@@ -27,10 +27,12 @@ Hertz-Mindlin (no slip), as in EDEM's "Hertz-Mindlin (no slip)" (DEM Solutions, 
 
 EDEM writes ``alpha = 2 sqrt(5/6) |beta|`` with ``beta = ln e / sqrt(ln^2 e + pi^2)``.
 That relation is exact for a linear spring-dashpot only; for the Hertz spring it gives a
-restitution that differs from ``e`` (for e = 0.5 it gives about 0.6). Here ``alpha`` is
-instead found by solving the dimensionless damped-Hertz collision (see
+restitution that differs from ``e`` (0.550 for e = 0.5, 0.397 for e = 0.3). Here ``alpha``
+is instead found by solving the dimensionless damped-Hertz collision (see
 :func:`restitution_of_alpha`, velocity- and size-independent), so that a head-on collision
 returns exactly the set coefficient of restitution; ``beta`` is kept as the starting guess.
+The same ``alpha`` sets the tangential dashpot, which is therefore 1.18 times EDEM's for
+e = 0.5 (soil-soil) and 1.39 times for e = 0.3 (soil-steel).
 
 Rolling resistance: elastic-plastic spring-dashpot (EPSD, model C of Ai, Chen, Rotter and
 Ooi 2011, Powder Technology 206, 269-282)
@@ -39,6 +41,12 @@ Ooi 2011, Powder Technology 206, 269-282)
     |M_r^k| <= mu_r R* F_n,        M_r = M_r^k - c_r (omega_i - omega_j),
     c_r = 2 eta_r sqrt(I_r k_r) while the spring is below the limit (0 at the limit),
     1/I_r = 1/(I_i + m_i r_i^2) + 1/(I_j + m_j r_j^2)   (I_r = I_i + m_i r_i^2 for walls).
+
+The torque limit's lever is R*, as in Ai et al.'s model C: for two particles of radius r
+it is r/2, half the lever of EDEM's standard rolling friction (a constant torque
+mu_r R_i F_n, R_i the distance from the particle's centre to the contact point, about r).
+So a mu_r taken from an EDEM set (Table 3's 0.15 soil-soil) limits particle-particle
+rolling at half EDEM's torque; against walls and tools R* = r_i and the limits agree.
 
 Parallel bond (Potyondy and Cundall 2004, Int. J. Rock Mech. Min. Sci. 41, 1329; EDEM
 "Hertz-Mindlin with bonding")

@@ -708,8 +708,13 @@ class SoilSim:
             rng: numpy Generator or int seed of the new field (required if variation > 0).
         """
         if variation is not None:
-            scale = self._variation_scale(variation, rng)
-            self._apply_scale(scale)
+            before = self._particle_scale
+            try:
+                scale = self._variation_scale(variation, rng)
+                self._apply_scale(scale)  # checks the step before it changes anything
+            except ValueError:
+                self._particle_scale = before
+                raise
         self.restore_state(self._initial)
         # the ties' state is in the copy, their (field-scaled) stiffness is not
         self._apply_side(self._particle_scale)

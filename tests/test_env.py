@@ -26,6 +26,7 @@ INFO_KEYS = {
     "bending_moment_peak_Nm",
     "forward_speed_mps",
     "shaft_speed_rpm",
+    "crank_speed_rpm",
     "depth_mm",
     "pitch_mm",
     "power_W",
@@ -239,6 +240,108 @@ def test_regression_loads_are_the_equations_own() -> None:
     assert info["pitch_mm"] == pytest.approx(v * 60.0 / n * 1e3, rel=1e-12)
     # 0.2 mm: after 4 s the 0.5 s forward-speed lag is within 0.03 % of its set-point.
     assert info["pitch_mm"] == pytest.approx(192.9, abs=0.2)
+
+
+def test_regression_loads_count_until_the_knife_has_left_the_bin() -> None:
+    """The step on which the knife leaves the bin (the episode's last: the carriage is then
+    where every column is finished) is charged the equations' loads of its sub-steps over the
+    bin, as every other step over it; it used to read the step's last sub-step, 0 there."""
+    from shovel_env.regression import peak_bending_Nm, peak_torque_Nm
+
+    env = gym.make("ShovelSoil-v0", **REG, bin_length_m=1.0)
+    env.reset(seed=0)
+    a = _constant(env, 0.45, 140)
+    term, info, steps = False, {}, 0
+    while not term:
+        _, _, term, _, info = env.step(a)
+        steps += 1
+    design = dict(crank_length_mm=155, shovel_length_mm=185, shovel_shape="pointed_straight")
+    v, n = info["forward_speed_mps"], info["shaft_speed_rpm"]
+    assert steps > 40
+    # 1e-4: the loads are those of the last sub-step over the bin, a few ms before the
+    # step's end, while the lagged speeds still creep towards their set-points (1e-5)
+    assert info["shaft_torque_peak_Nm"] == pytest.approx(peak_torque_Nm(v, n, **design),
+                                                         rel=1e-4)
+    assert info["bending_moment_peak_Nm"] == pytest.approx(peak_bending_Nm(v, n, **design),
+                                                           rel=1e-4)
+    assert info["reward_torque"] == pytest.approx(-0.5 * info["shaft_torque_peak_Nm"] / 100)
+    # a step with no sub-step over the bin (the first, before the knife reaches it) has none
+    env.reset(seed=0)
+    *_, info = env.step(a)
+    assert info["shaft_torque_peak_Nm"] == 0.0 and info["reward_torque"] == 0.0
+
+
+@pytest.mark.parametrize("length_m", [0.56, 0.57, 1.11, 1.12, 2.47])
+def test_bin_has_one_column_per_10_mm_and_all_are_finished(length_m: float) -> None:
+    """Lengths whose ratio to the 10 mm column rounds up or down in floating point
+    (1.11 / 0.01 = 111.00000000000001) get exactly length / 10 mm columns, every one of them
+    finished and reached by the knife when the episode terminates (an extra column past the
+    bin's end, which nothing fills, was charged as untilled before)."""
+    env = gym.make("ShovelSoil-v0", backend="regression", bin_length_m=length_m)
+    till = env.unwrapped.sim.tillage
+    assert till.n == round(length_m * 100)
+    env.reset(seed=0)
+    till = env.unwrapped.sim.tillage
+    a = _constant(env, 0.1, 165)  # 36 mm bites: the tip's path reaches every column
+    term, untilled = False, 0.0
+    while not term:
+        _, _, term, trunc, info = env.step(a)
+        untilled += info["untilled_area_m2"]
+        assert not trunc
+    assert till.n_done == till.n
+    assert till.depth_m.min() > 0.08  # the last column too
+
+
+def test_action_to_setpoints_clips_and_refuses_non_numbers() -> None:
+    u = gym.make("ShovelSoil-v0", backend="regression",
+                 shaft_speed_range_rpm=(65, 140)).unwrapped
+    assert u.action_to_setpoints([5.0, -5.0]) == pytest.approx((0.45, 65.0))  # as step() does
+    for bad in ([True, False], ["0.5", "0.5"]):
+        with pytest.raises(ValueError, match="action"):
+            u.action_to_setpoints(bad)
+
+
+def test_crank_speed_is_the_linkage_s_own() -> None:
+    """info's crank_speed_rpm is the crank's actual speed: with the regression backend the
+    drive's; with the DEM backend pymunk's, which follows the drive while the motor is below
+    its torque limit (1 %: the motor constraint's velocity error at 1 ms steps)."""
+    for kw in (REG, SHORT_DEM):
+        env = gym.make("ShovelSoil-v0", **kw)
+        env.reset(seed=0)
+        for _ in range(12):  # 1.2 s: the shaft drive is up, the knife not yet in the soil
+            *_, info = env.step(_constant(env, 0.2, 140))
+        assert info["shaft_speed_rpm"] > 120.0
+        if kw is REG:
+            assert info["crank_speed_rpm"] == info["shaft_speed_rpm"]
+        else:
+            assert info["crank_speed_rpm"] == pytest.approx(info["shaft_speed_rpm"], rel=0.01)
+
+
+def test_a_failed_dem_reset_leaves_no_episode() -> None:
+    """A reset refused for its DEM step (a given step above the new soil field's stability
+    limit) leaves the env needing a reset: step() raises instead of going on with the
+    previous episode; a later reset with a field that allows the step works."""
+    uniform = gym.make("ShovelSoil-v0", **SHORT_DEM, soil_variation=0.0)
+    uniform.reset(seed=0)
+    dt = uniform.unwrapped.sim.sim.dt_max_s  # the uniform bed's limit
+    env = gym.make("ShovelSoil-v0", **SHORT_DEM, soil_variation=1.0, dem_dt_s=dt).unwrapped
+    ok, bad = [], []
+    for seed in range(12):
+        try:
+            env.reset(seed=seed)
+            ok.append(seed)
+        except ValueError as exc:
+            assert "dem_dt_s" in str(exc)
+            bad.append(seed)
+        if ok and bad and bad[-1] == seed:
+            break
+    # a strong field (variation 1) stiffens some bonds above the uniform limit for most
+    # seeds, and some fields leave it: both happen within 12 seeds
+    assert ok and bad and bad[-1] > ok[0]
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(env.action_space.sample())
+    env.reset(seed=ok[0])
+    env.step(env.action_space.sample())
 
 
 def test_bad_actions() -> None:

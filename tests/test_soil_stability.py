@@ -112,3 +112,26 @@ def test_undamped_bed_is_stable_just_below_and_unstable_just_above_2_over_omega(
     # (measured: 59 bonds, 0.32 m/s)
     v, broken = _max_speed_after(bed, 1.05 * dt_crit)
     assert broken > 10 and v > 0.1
+
+
+def test_a_reset_refused_for_its_step_changes_nothing(bed):
+    """SoilSim.reset(variation, rng) with a given step above the new field's stability limit
+    raises ValueError and leaves the soil as it was: the field at the particles (the side
+    ties' scale), the bond scales and parameters, the step."""
+    side = soil.SideRestraint(strip_width_m=0.15)
+    dt = soil.SoilSim(bed, dt_s="stable", threads=1, side=side).dt_max_s  # uniform limit
+    sim = soil.SoilSim(bed, dt_s=dt, threads=1, side=side)
+    refused = 0
+    for seed in range(12):
+        before = (sim._particle_scale.copy(), sim.bond_scale.copy(), sim.bond_p.copy(),
+                  sim.dt_s, sim.side.copy())
+        try:
+            sim.reset(variation=1.0, rng=seed)
+        except ValueError as exc:
+            assert "dt_s" in str(exc)
+            refused += 1
+            after = (sim._particle_scale, sim.bond_scale, sim.bond_p, sim.dt_s, sim.side)
+            for x, y in zip(before, after, strict=True):
+                np.testing.assert_array_equal(x, y)
+    # a field of variation 1 stiffens some bonds above the uniform limit for most seeds
+    assert refused > 0
