@@ -32,9 +32,11 @@ this module with its table or section):
 Nothing is fitted to the field data (:data:`FITTED_SCALAR`): every number is a
 prediction of the soil model and the linkage.
 
-Measurement window: the knife's entry is the first control step that has broken bonds
-(``info["bonds_broken"] > 0``) and ends with the knife tip in the bin deeper than half
-the working depth (:data:`ENTRY_DEPTH_FRACTION`); the first ``warmup_turns`` crank turns
+Measurement window: the knife's entry is the first control step by whose end bonds have
+broken (``info["bonds_broken"] > 0``) and in which the knife tip, inside the bin, went
+deeper than half the working depth (:data:`ENTRY_DEPTH_FRACTION`; the tip is followed at
+every 1 ms multibody step, since a bite into the bin's start face can end its control
+step with the tip shallow again or already behind the bin); the first ``warmup_turns`` crank turns
 after it (the first bite into the virgin soil face, which stalls the crank at the
 drive's torque limit) are excluded, as the paper's field test used "a stable working area"; the next
 ``measure_turns`` turns are measured. If the episode ends first, the report says so
@@ -135,9 +137,12 @@ EQ13_PAPER = (-378.8148, -54.5744, -89.3959, -13.95364, -0.350879, 0.02060835, -
 EQ14_PAPER = (-256.7248, -61.5872, -104.4889, -10.22914, -0.0907731, -0.388606, 0.01383171)
 
 
-#: The knife has entered the soil at the first control step that has broken bonds and ends
-#: with the tip inside the bin deeper than this fraction of the working depth (a graze of
-#: the surface at the bin's start breaks a few bonds earlier and is not a bite).
+#: The knife has entered the soil at the first control step by whose end bonds have broken
+#: and in which the tip, inside the bin, went deeper than this fraction of the working depth
+#: at some 1 ms multibody step (a graze of the surface at the bin's start breaks a few bonds
+#: earlier and is not a bite). Until session 14 the tip was read at the step's end only,
+#: which at 0.2 m/s, 90 r/min missed the first bite into the start face (64 bonds broken,
+#: the tip 32 mm deep at its step's end) and took the second bite as the entry.
 ENTRY_DEPTH_FRACTION = 0.5
 #: Secondary load statistic: per-turn peaks of the 1 ms |load| traces after a moving mean
 #: of this length (s). The plane DEM's bites are trains of particle impacts of a few ms
@@ -279,6 +284,19 @@ def run_episode(
     ep = Episode(forward_mps, shaft_rpm, dict(design), int(seed), measure_turns)
     try:
         _, info = env.reset(seed=int(seed))
+        # Follow the tip at every multibody step until the entry is found: the deepest it
+        # went inside the bin since the last control step (m).
+        link = sim.link
+        tip_local = link._named_point_local("tip")
+        deepest = [0.0]
+
+        def tracking_step(dt_s: float) -> None:
+            type(link).step(link, dt_s)
+            tx, ty = link.rod.local_to_world(tip_local)
+            if 0.0 <= tx <= bin_length_m and -ty > deepest[0]:
+                deepest[0] = -ty
+
+        link.step = tracking_step  # instance attribute: the backend calls it unchanged
         action = u.setpoints_to_action(forward_mps, shaft_rpm)
         ang = [float(sim.link.crank_angle_rad)]
         xs = [float(info["x_m"])]
@@ -291,10 +309,11 @@ def run_episode(
             infos.append(info)
             ang.append(float(sim.link.crank_angle_rad))
             xs.append(float(info["x_m"]))
-            if entry_k is None and info["bonds_broken"] > 0:
-                tx, ty = sim.link.positions()["tip"]
-                if 0.0 <= tx <= bin_length_m and -ty >= ENTRY_DEPTH_FRACTION * depth_m:
+            if entry_k is None:
+                if info["bonds_broken"] > 0 and deepest[0] >= ENTRY_DEPTH_FRACTION * depth_m:
                     entry_k = len(infos) - 1
+                    del link.step  # back to the class's method
+                deepest[0] = 0.0
             if not whole_bin and entry_k is not None and ang[-1] - ang[entry_k] >= need:
                 break
         if whole_bin:
@@ -347,9 +366,12 @@ def _summarise(
     t_pk_s = [float(tq_s[turn == k].max()) for k in ks]
     b_pk_s = [float(bm_s[turn == k].max()) for k in ks]
     ep.turns_measured = len(t_pk)
-    # Info-based window: the control steps whose end lies in the measured turns.
-    a_end = ang[1:] - a0
-    win = (a_end > warmup_turns * 2 * math.pi) & (np.arange(len(infos)) >= entry_k)
+    # Info-based window: the control steps whose middle lies in the measured turns (after
+    # the warm-up, before the last full turn's end; a step straddling either end counts
+    # where most of it lies).
+    a_mid = 0.5 * (ang[1:] + ang[:-1]) - a0
+    win = ((a_mid >= warmup_turns * 2 * math.pi) & (a_mid < n_full * 2 * math.pi)
+           & (np.arange(len(infos)) >= entry_k))
     if ep.turns_measured and win.any():
         w = [infos[i] for i in np.flatnonzero(win)]
         ep.torque_mean = float(np.mean([i["shaft_torque_Nm"] for i in w]))
@@ -1169,7 +1191,11 @@ def disagreements(report: dict[str, Any]) -> list[str]:
                 continue
             line = (f"- {name} {q}: ours {p[q]['ours']:.0f} N m is {100 * e:+.0f} % from the "
                     f"field's {p[q]['field']:.1f} N m.")
-            if q == "torque":
+            if q == "torque" and e < 0:
+                line += (" Our bite is weaker than the field's: with our linkage's inertia "
+                         "included, the plane soil resists the knife less than the field "
+                         "soil did.")
+            elif q == "torque":
                 ns = p["torque_no_soil"]
                 line += (
                     f" With no soil the linkage's own inertia and weight already give a "
@@ -1192,8 +1218,8 @@ def disagreements(report: dict[str, Any]) -> list[str]:
                 )
             else:
                 line += (" Bending is read at the gauge on the bar, so it is the knife's soil "
-                         "load with little inertia in it: the plane soil's bite is too strong "
-                         "here.")
+                         "load with little inertia in it: the plane soil's bite is too "
+                         f"{'strong' if e > 0 else 'weak'} here.")
             stall = p["stalled_fraction"]["mean"]
             if stall:
                 line += (f" The crank spent {_share(stall)} of the measured turns at the "
@@ -1217,9 +1243,16 @@ def disagreements(report: dict[str, Any]) -> list[str]:
         firm = "lies as deep (constant_run's firm_depth)"
     else:
         how = ("deeper still" if d["ours"] is None or fd > d["ours"] + 2 else
-               "as deep" if fd >= d["ours"] - 2 else "shallower, but below the paper's")
+               "as deep" if fd >= d["ours"] - 2 else
+               "shallower, but below the paper's" if fd > d["field"] else
+               "shallower, and above the paper's")
         firm = f"lies {how} ({fd:.0f} mm, the table's firm_depth)"
-    if d["ours"] is not None and abs(d["ours"] - d["field"]) > 10:
+    if d["ours"] is not None and d["ours"] < d["field"] - 10:
+        out.append(
+            f"- depth: ours {d['ours']:.0f} mm vs 102.66 mm: the soil breaks out above the "
+            f"knife's reach; the top of the soil that kept its bonds {firm}."
+        )
+    elif d["ours"] is not None and d["ours"] > d["field"] + 10:
         out.append(
             f"- depth: ours {d['ours']:.0f} mm vs 102.66 mm. The env's depth is the deepest "
             "loosened particle per 10 mm column: a knife tip at 100 mm that moves the 16 mm "
@@ -1240,7 +1273,10 @@ def disagreements(report: dict[str, Any]) -> list[str]:
             "docs/soil.md \"More 3-D beds (session 11)\" and \"Session 12\"), a "
             "calibration against our own 3-D model, not the field. The 3-D "
             "strip itself digs 18 mm deeper than the paper's furrow, so the excess that is "
-            "left is not the plane approximation."
+            "left is not the plane approximation. Nor is it the depth the knife is set at: "
+            "set at 90, 100, 110 and 120 mm (the machine's working range), the furrow lies "
+            "19-21 mm below the tip each time (six beds each, session 14; docs/soil.md, "
+            "\"Session 14\")."
         )
     out.append(
         "- Table 6 and the regressions: the paper's Eq. 13 / 14 give negative peak loads at "

@@ -251,3 +251,44 @@ def test_welch_z_against_a_hand_computation() -> None:
         4.0 / math.sqrt(5.0 / 3.0), rel=1e-12)
     assert validate.welch_z([1.0], [4.0, 6.0]) is None
     assert validate.welch_z([2.0, 2.0], [3.0, 3.0]) is None
+
+
+def test_entry_is_the_first_bite_into_the_start_face() -> None:
+    """At 0.2 m/s, 90 r/min the first bite into the bin's start face breaks tens of bonds in
+    a control step that ends with the tip shallow again or behind the bin: following the tip
+    at every multibody step makes that bite the entry (the step-end reading took the second
+    bite, 0.67 s later). Bed seed 0, 1.2 m bin, one warm-up and one measured turn."""
+    ep = validate.run_episode(0.2, 90.0, validate.FIELD_DESIGN, seed=0, bin_length_m=1.2,
+                              warmup_turns=1, measure_turns=1)
+    assert ep.entered
+    # the entry's step is the first bite: 0.67 s per turn at 90 r/min, so the second bite's
+    # step would start after 1.9 s; the drive reaches the bin's start face after 1.2 s
+    assert 1.0 < ep.entry_time_s < 1.6, ep.entry_time_s
+    assert ep.turns_measured == 1
+
+
+def test_disagreement_prose_follows_the_sign(quick: tuple[dict[str, Any], Path]) -> None:
+    """The report's prose says 'too strong' or 'too weak', and explains an excess or a
+    shortfall of depth, as the numbers say (the committed numbers are all excesses)."""
+    import copy
+
+    report, _ = quick
+    r = copy.deepcopy(report)
+    name = next(iter(r["field_points"]))
+    p = r["field_points"][name]
+    for q in ("torque", "bending"):
+        p[q]["ours"] = 0.5 * p[q]["field"]
+        p[q]["rel_error_vs_field"] = -0.5
+    r["tillage"]["depth"]["ours"] = 85.0
+    r["tillage"]["firm_depth"]["ours"] = 84.0
+    text = "\n".join(validate.disagreements(r))
+    bend = next(line for line in text.splitlines() if line.startswith(f"- {name} bending"))
+    assert "too weak" in bend and "too strong" not in bend
+    tq = next(line for line in text.splitlines() if line.startswith(f"- {name} torque"))
+    assert "weaker than the field" in tq and "inertia and weight already" not in tq
+    depth = next(line for line in text.splitlines() if line.startswith("- depth"))
+    assert "above the knife's reach" in depth and "excess" not in depth
+    r["tillage"]["depth"]["ours"] = 130.0
+    r["tillage"]["firm_depth"]["ours"] = 125.0
+    depth = next(line for line in validate.disagreements(r) if line.startswith("- depth"))
+    assert "shallower, but below the paper's" in depth and "excess" in depth
