@@ -12,16 +12,23 @@ Procedure (seeded, deterministic in serial mode):
 3. deposition under gravity with the bin walls, no bonds, Cundall local damping
    ``DEPOSIT_LOCAL_DAMPING``, until the mean speed falls below ``SETTLED_SPEED_M_S`` (at
    most ``DEPOSIT_MAX_S``);
-4. every particle whose top is above y = 0 is removed, the rest sorted along the bin for
-   memory locality and settled again for ``RESETTLE_S``;
+4. every particle whose centre lies more than ``KEEP_CENTRE_BELOW`` (0.4) mean particle
+   radii above y = 0 is removed (the top of a kept particle can stand up to that plus its
+   own radius above y = 0), the rest sorted along the bin for memory locality and settled
+   again for ``RESETTLE_S``;
 5. bonds formed, stress-free, between all pairs whose centre distance is at most the sum of
    their bonding radii (the paper's "bond formation time" is the end of step 4);
 6. velocities set to zero; contact histories kept.
 
 The template is cached as ``bed-<key>.npz`` in ``$SHOVEL_SOIL_CACHE`` (default
-``~/.cache/shovel-soil``), written to a temporary file and moved into place with
-``os.replace``. A file whose stored key differs from the expected one, that cannot be read
-(truncated) or whose arrays are inconsistent is rebuilt and overwritten, never used.
+``~/.cache/shovel-soil``), written to a temporary file (mode 0o666 less the umask, like any
+new file) and moved into place with ``os.replace``. The key (:func:`bed_key`) covers the
+parameters, the bin, the seed, the procedure's constants, a hash of the package sources
+that deposition runs (:func:`sources_hash`) and the ``SHOVEL_SOIL_FASTMATH`` switch, so a
+template deposited by other code is never reused: it is deposited again under the new key
+(the old file is left in place). A file whose stored key differs from the expected one,
+that cannot be read (truncated) or whose arrays are inconsistent is rebuilt and
+overwritten, never used.
 """
 
 from __future__ import annotations
@@ -31,13 +38,14 @@ import hashlib
 import json
 import math
 import os
+import secrets
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from . import _jit
 from . import layout as L
 from .grid import neighbour_pairs
 from .params import RADIUS_CLIP_SIGMAS, SoilParams, is_real
@@ -236,6 +244,29 @@ def deposit(
 
 
 # ------------------------------------------------------------------------- the cache
+#: Modules of the package that deposition does not run: left out of :func:`sources_hash`
+#: (every other ``*.py`` of the package, a new one included, is hashed).
+NOT_DEPOSITION_SOURCES = ("bench.py", "calibrate.py", "dem3d.py")
+
+
+def sources_hash(src_dir: Path = _jit._SRC) -> str:
+    """SHA-256 (hex) of the ``*.py`` sources of the package in ``src_dir`` that deposition
+    runs: the files of :mod:`soil._jit`'s numba cache guard (every ``*.py`` there, name and
+    bytes, in sorted order) less NOT_DEPOSITION_SOURCES."""
+    h = hashlib.sha256()
+    for f in sorted(Path(src_dir).glob("*.py")):
+        if f.name in NOT_DEPOSITION_SOURCES:
+            continue
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+#: :func:`sources_hash` of the code this process imported (read at import, as numba
+#: freezes the kernels then).
+SOURCES_HASH = sources_hash()
+
+
 def cache_dir() -> Path:
     """Directory of the bed templates: $SHOVEL_SOIL_CACHE or ~/.cache/shovel-soil."""
     env = os.environ.get("SHOVEL_SOIL_CACHE")
@@ -243,9 +274,13 @@ def cache_dir() -> Path:
 
 
 def bed_key(params: SoilParams, length_m: float, depth_m: float, seed: int) -> str:
-    """SHA-256 (hex) of everything the template depends on."""
+    """SHA-256 (hex) of everything the template depends on: the format, ``params``, the
+    bin, the seed, the procedure's constants, the deposition sources (SOURCES_HASH) and
+    the fast-math switch (``SHOVEL_SOIL_FASTMATH``, :data:`soil._jit.FASTMATH`)."""
     blob = {
         "format": BED_FORMAT,
+        "sources": SOURCES_HASH,
+        "fastmath": bool(_jit.FASTMATH),
         "params": params.to_dict(),
         "length_m": float(length_m),
         "depth_m": float(depth_m),
@@ -265,10 +300,25 @@ def template_path(key: str, directory: Path | None = None) -> Path:
     return (directory or cache_dir()) / f"bed-{key[:24]}.npz"
 
 
+def _create_new_file(directory: Path, prefix: str) -> tuple[int, str]:
+    """A new, empty file ``<prefix>.<random>.tmp`` in ``directory``, opened for writing
+    (exclusive creation; mode 0o666 less the process umask, as ``open`` gives): (file
+    descriptor, path)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    for _ in range(100):
+        name = os.path.join(directory, f"{prefix}.{secrets.token_hex(8)}.tmp")
+        try:
+            return os.open(name, flags, 0o666), name
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary file name for {prefix!r} in {directory}")
+
+
 def save_template(bed: Bed, path: Path) -> None:
-    """Write a template atomically (temporary file in the same directory, then os.replace)."""
+    """Write a template atomically (temporary file in the same directory, then os.replace;
+    the file gets mode 0o666 less the process umask)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    fd, tmp = _create_new_file(path.parent, path.name)
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez(f, key=np.array(bed.key), build_time_s=np.array(bed.build_time_s),

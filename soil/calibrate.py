@@ -11,7 +11,12 @@ direct-shear
     at ``SHEAR_SPEED_M_S`` along x with the servo still on. The shear stress is the force the
     upper box needs over ``W x slab``; its peak at each normal stress (100, 200, 300, 400 kPa
     as in the paper, or ``--normal-stress-kPa``) is fitted by least squares to
-    ``tau = c + sigma tan(phi)``.
+    ``tau = c + sigma tan(phi)``. The "peak" is the largest 5 ms moving mean of the shear
+    stress within the ``SHEAR_DISTANCE_M`` (18 mm) of travel; where the stress still rises
+    at the end of travel it is the strength at the end of travel (the standard practice
+    where no peak occurs). ``peak_reached`` says, per normal stress and sample, whether a
+    true peak came first: whether the stress fell ``FIRST_PEAK_DROP`` (10 %) below the
+    maximum before the end of travel (``shear_distance_m``).
 ucs
     A bonded 2:1 sample (0.12 x 0.24 m) on the floor, sides free, compressed by a top platen
     moving down at ``UCS_SPEED_M_S``; peak axial stress and the axial strain at the peak.
@@ -42,6 +47,12 @@ restitution
     step); the relative error of the rebound speed ratio against the set restitution, mean,
     min and max over the phases. ``--dt-s default`` (the a priori step, SoilSim's default),
     ``stable`` (the stability limit) or a step in seconds.
+
+``--seeds`` (samples averaged, default 6) applies to direct-shear and biaxial only; ucs and
+repose run one sample (seed 0), restitution none, and they refuse it. ``--param
+FIELD=VALUE`` overrides are recorded in the JSON as ``params_changed`` (``{field:
+value}``, empty for a named set unchanged). Values that are not finite (a failed fit) are
+printed as JSON ``null``.
 """
 
 from __future__ import annotations
@@ -52,11 +63,12 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from .bed import Bed, build_bed
-from .params import SoilParams, get_params, param_set_names
+from .params import SoilParams, get_params, is_real, param_set_names
 from .sim import SoilSim
 from .tools import Tool
 
@@ -101,10 +113,41 @@ def _top_of(sim: SoilSim) -> float:
     return float((pos[:, 1] + r).max())
 
 
+def _check_stress(name: str, value: float) -> None:
+    """Raise ValueError naming ``name`` unless ``value`` is a finite stress > 0 (kPa)."""
+    if not (is_real(value) and math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name}={value!r} must be a finite stress > 0 kPa")
+
+
+#: Samples the 5 ms smoothing of the direct shear (np.convolve, mode "same", zero padded)
+#: averages only in part at each end of the curve.
+SHEAR_SMOOTH_HALF = 2
+
+
 def direct_shear_once(params: SoilParams, sigma_kpa: float, seed: int = 0,
                       w: float = SHEAR_W_M, h: float = SHEAR_H_M,
                       distance: float = SHEAR_DISTANCE_M) -> dict:
-    """One direct-shear run at ``sigma_kpa``; returns the peak shear stress (kPa) and curve."""
+    """One direct-shear run of a ``w x h`` sample (m) at normal stress ``sigma_kpa`` (kPa,
+    finite, > 0) over ``distance`` (m) of travel.
+
+    Returns a dict (no curve): the mean measured normal stress (kPa); ``peak_shear_kPa``,
+    the largest 5 ms moving mean of the shear stress during the travel, and the upper
+    box's displacement there (m). The moving mean is zero padded, so its last
+    SHEAR_SMOOTH_HALF values (within 0.1 mm of the end) are biased low and in effect
+    never the largest: where the stress still rises at the end of travel the value is the
+    5 ms mean centred 0.1 mm before the end, the strength at the end of travel (the
+    standard practice where no peak occurs). ``peak_reached``: True where the moving mean
+    fell FIRST_PEAK_DROP (10 %) below that largest value before the end of travel (a true
+    peak), False where it did not (still rising, or level). Also the bonds broken and
+    the particle count. Raises ValueError for a stress that is not > 0, or a travel
+    shorter than the smoothing's five steps.
+    """
+    _check_stress("sigma_kpa", sigma_kpa)
+    if not (is_real(distance) and math.isfinite(distance)
+            and distance / SHEAR_SPEED_M_S / STEP_S >= 2 * SHEAR_SMOOTH_HALF + 0.5):
+        raise ValueError(f"distance={distance!r} must be a finite travel of at least "
+                         f"{(2 * SHEAR_SMOOTH_HALF + 1) * SHEAR_SPEED_M_S * STEP_S:g} m "
+                         "(the five steps of the smoothing)")
     bed = build_bed(params, length_m=w, depth_m=h, seed=seed)
     slab = params.slab_thickness_m
     half = 0.5 * WALL_T_M
@@ -140,19 +183,39 @@ def direct_shear_once(params: SoilParams, sigma_kpa: float, seed: int = 0,
             fx = float(loads.total_force_N[2:, 0].sum())
             curve.append((x_up, fy / area / 1e3, -fx / area / 1e3))
     c = np.array(curve)
-    # peak of the shear stress, smoothed over 5 ms to take out contact rattle
-    tau = np.convolve(c[:, 2], np.ones(5) / 5, mode="same")
-    k = int(np.argmax(tau))
+    k, peak, peaked = shear_peak(c[:, 2])
     return {
         "normal_stress_kPa": float(c[:, 1].mean()),
-        "peak_shear_kPa": float(tau[k]),
+        "peak_shear_kPa": peak,
         "displacement_at_peak_m": float(c[k, 0]),
+        "peak_reached": peaked,
         "bonds_broken": sim.bonds_broken_tension + sim.bonds_broken_shear,
         "n_particles": bed.n_particles,
     }
 
 
-def _samples(once, params: SoilParams, stresses, seeds, describe, **kw) -> list[list[dict]]:
+def shear_peak(shear_kpa: np.ndarray) -> tuple[int, float, bool]:
+    """The peak of a direct-shear curve (one value per STEP_S): the index and value of the
+    largest 5-step moving mean (``np.convolve(..., mode="same")``, zero padded: the last
+    SHEAR_SMOOTH_HALF means are biased low), and whether it is a true peak (the unbiased
+    means after it fall FIRST_PEAK_DROP below it before the curve ends). Raises
+    ValueError for a curve shorter than the five steps."""
+    shear = np.asarray(shear_kpa, dtype=np.float64)
+    if shear.ndim != 1 or shear.size < 2 * SHEAR_SMOOTH_HALF + 1:
+        raise ValueError(f"shear_kpa has shape {shear.shape}, must be (n,) with n >= "
+                         f"{2 * SHEAR_SMOOTH_HALF + 1}")
+    # smoothed over 5 ms to take out contact rattle
+    tau = np.convolve(shear, np.ones(5) / 5, mode="same")
+    k = int(np.argmax(tau))
+    end = len(tau) - SHEAR_SMOOTH_HALF
+    after = tau[k + 1: end]
+    peaked = bool(k < end and np.any(after < tau[k] - (1.0 - FIRST_PEAK_DROP) * abs(tau[k])))
+    return k, float(tau[k]), peaked
+
+
+def _samples(once: Callable[..., dict], params: SoilParams, stresses: Sequence[float],
+             seeds: Sequence[int], describe: Callable[[float, int, dict], str],
+             **kw) -> list[list[dict]]:
     """Run ``once(params, stress, seed=seed, **kw)`` for every stress and seed, logging
     each run with ``describe(stress, seed, result)``; the results grouped by stress."""
     out = []
@@ -172,22 +235,44 @@ def _mean(groups: list[list[dict]], key: str) -> list[float]:
     return [float(np.mean([v[key] for v in vals])) for vals in groups]
 
 
-def direct_shear(params: SoilParams, seeds=(0,), stresses=NORMAL_STRESSES_KPA, **kw) -> dict:
-    """Direct shear at several normal stresses; Mohr-Coulomb fit (kPa, degrees)."""
+def params_changed(params: SoilParams) -> dict:
+    """The fields of ``params`` that differ from the named set it was made from
+    (``params.name``), as ``{field: value}``: empty for a named set unchanged, every
+    field where ``params.name`` is not a named set."""
+    new = params.to_dict()
+    if params.name not in param_set_names():
+        return new
+    base = get_params(params.name).to_dict()
+    return {k: v for k, v in new.items() if base.get(k) != v}
+
+
+def direct_shear(params: SoilParams, seeds: Sequence[int] = (0,),
+                 stresses: Sequence[float] = NORMAL_STRESSES_KPA, **kw) -> dict:
+    """Direct shear at several normal stresses (kPa), samples of ``seeds`` averaged per
+    stress (``kw`` goes to :func:`direct_shear_once`); Mohr-Coulomb fit of the mean peaks
+    (kPa, degrees). ``peak_shear_kPa`` is :func:`direct_shear_once`'s value: the largest
+    shear stress within the travel, a true peak only where ``peak_reached`` (per stress,
+    one bool per seed) is True, otherwise the strength at the end of travel
+    (``shear_distance_m``)."""
     groups = _samples(
         direct_shear_once, params, stresses, seeds,
         lambda s, seed, r: (f"[direct-shear] sigma {s:.0f} kPa seed {seed}: measured sigma "
                             f"{r['normal_stress_kPa']:.1f}, peak tau "
-                            f"{r['peak_shear_kPa']:.1f} kPa"), **kw)
+                            f"{r['peak_shear_kPa']:.1f} kPa"
+                            f"{'' if r['peak_reached'] else ' (no peak reached)'}"),
+        **kw)
     sig, tau = _mean(groups, "normal_stress_kPa"), _mean(groups, "peak_shear_kPa")
     slope, icpt = np.polyfit(sig, tau, 1)
     return {
         "test": "direct-shear",
         "params": params.name,
+        "params_changed": params_changed(params),
         "cohesion_kPa": float(icpt),
         "friction_angle_deg": float(math.degrees(math.atan(slope))),
         "normal_stress_kPa": sig,
         "peak_shear_kPa": tau,
+        "peak_reached": [[bool(v["peak_reached"]) for v in vals] for vals in groups],
+        "shear_distance_m": float(kw.get("distance", SHEAR_DISTANCE_M)),
         "target_normal_stress_kPa": list(stresses),
         "seeds": list(seeds),
         "paper_cohesion_kPa": 24.41,
@@ -222,6 +307,7 @@ def ucs(params: SoilParams, seed: int = 0, w: float = UCS_W_M, h: float = UCS_H_
     return {
         "test": "ucs",
         "params": params.name,
+        "params_changed": params_changed(params),
         "peak_stress_kPa": float(s[k]),
         "strain_at_peak": float(strain[k]),
         "max_strain": float(max_strain),
@@ -244,8 +330,9 @@ def biaxial_once(params: SoilParams, sigma3_kpa: float, seed: int = 0, w: float 
     walls held during the compression (kPa) and the consolidation's length (s;
     ``consolidated`` False where the forces had not settled by
     BIAXIAL_CONSOLIDATE_MAX_S). Every wall, the floor included, is frictionless. Raises
-    ValueError where ``max_strain`` leaves fewer compression steps than the smoothing
-    needs."""
+    ValueError where ``sigma3_kpa`` is not a finite stress > 0 or ``max_strain`` leaves
+    fewer compression steps than the smoothing needs."""
+    _check_stress("sigma3_kpa", sigma3_kpa)
     bed = build_bed(params, length_m=w, depth_m=h, seed=seed)
     # frictionless walls, platen and floor (a membrane); the sample itself is the set's,
     # deposited as usual
@@ -342,7 +429,8 @@ def first_peak(stress: np.ndarray) -> tuple[int, bool]:
     return int(np.argmax(stress[: fell[0]])), True
 
 
-def mohr_coulomb_from_peaks(sigma3_kpa, sigma1_kpa) -> tuple[float, float]:
+def mohr_coulomb_from_peaks(sigma3_kpa: Sequence[float] | np.ndarray,
+                            sigma1_kpa: Sequence[float] | np.ndarray) -> tuple[float, float]:
     """Cohesion (kPa) and friction angle (deg) of the least-squares line through peak
     ``(sigma_3, sigma_1)`` pairs of a compression test: ``sigma_1 = K_p sigma_3 +
     2 c sqrt(K_p)``, ``sin phi = (K_p - 1) / (K_p + 1)``. NaN where the slope is not
@@ -353,8 +441,8 @@ def mohr_coulomb_from_peaks(sigma3_kpa, sigma1_kpa) -> tuple[float, float]:
     return float(b / (2.0 * math.sqrt(kp))), float(math.degrees(math.asin((kp - 1) / (kp + 1))))
 
 
-def biaxial(params: SoilParams, seeds=(0,), stresses=CONFINING_STRESSES_KPA,
-            **kw) -> dict:
+def biaxial(params: SoilParams, seeds: Sequence[int] = (0,),
+            stresses: Sequence[float] = CONFINING_STRESSES_KPA, **kw) -> dict:
     """Biaxial compression at several confining stresses, samples of ``seeds`` averaged
     per stress; Mohr-Coulomb fit of the mean peaks (kPa, degrees), and (``max_*``) of the
     mean largest stresses."""
@@ -371,6 +459,7 @@ def biaxial(params: SoilParams, seeds=(0,), stresses=CONFINING_STRESSES_KPA,
     return {
         "test": "biaxial",
         "params": params.name,
+        "params_changed": params_changed(params),
         "cohesion_kPa": c,
         "friction_angle_deg": phi,
         "confining_stress_kPa": s3,
@@ -420,6 +509,7 @@ def repose(params: SoilParams, seed: int = 0, w: float = REPOSE_W_M, h: float = 
     return {
         "test": "repose",
         "params": params.name,
+        "params_changed": params_changed(params),
         "angle_deg": float(np.mean(angles)) if angles else float("nan"),
         "angles_deg": angles,
         "heap_height_m": float(top),
@@ -463,12 +553,16 @@ def single_collision(params: SoilParams, steel: bool, speed_m_s: float, gap_m: f
 
 
 def restitution(params: SoilParams, dt_s: float | str | None = None,
-                speeds=RESTITUTION_SPEEDS_M_S, phases: int = RESTITUTION_PHASES) -> dict:
+                speeds: Sequence[float] = RESTITUTION_SPEEDS_M_S,
+                phases: int = RESTITUTION_PHASES) -> dict:
     """Restitution errors of single collisions at step ``dt_s`` (None: SoilSim's default;
-    ``"stable"``: the stability limit; or seconds). Errors are relative, (e - e_set)/e_set."""
+    ``"stable"``: the stability limit; or seconds). Errors are relative, (e - e_set)/e_set.
+    ``params_changed`` lists the fields of ``params`` changed from its named set (the
+    test's own gravity off not counted)."""
+    changed = params_changed(params)
     params = params.replace(gravity_m_s2=0.0)
-    out = {"test": "restitution", "params": params.name, "speeds_m_s": list(speeds),
-           "phases": int(phases)}
+    out = {"test": "restitution", "params": params.name, "params_changed": changed,
+           "speeds_m_s": list(speeds), "phases": int(phases)}
     for name, steel, e_set in (("soil_soil", False, params.restitution_soil),
                                ("soil_steel", True, params.restitution_steel)):
         rows = []
@@ -499,13 +593,55 @@ def number_items(items: list[str] | None, flag: str, key: str) -> dict[str, floa
     return out
 
 
+def json_safe(obj: object) -> object:
+    """``obj`` (dicts, lists and tuples of numbers, strings, bools and None) with every
+    float that is not finite replaced by None, for strict JSON (``null``)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _run(a: argparse.Namespace, p: SoilParams, dt: float | str | None) -> dict:
+    """The test ``a.test`` as the checked command line ``a`` asks (``dt``: restitution's
+    step); a ValueError for input that the test itself finds bad."""
+    if a.test == "direct-shear":
+        kw = dict(w=0.1, h=0.06, distance=0.003) if a.quick else {}
+        stresses = (100.0, 400.0) if a.quick else NORMAL_STRESSES_KPA
+        if a.normal_stress_kPa is not None:
+            stresses = tuple(a.normal_stress_kPa)
+        return direct_shear(p, seeds=tuple(range(a.seeds)), stresses=stresses, **kw)
+    if a.test == "ucs":
+        return (ucs(p, w=0.08, h=0.12, max_strain=a.max_strain) if a.quick
+                else ucs(p, max_strain=a.max_strain))
+    if a.test == "biaxial":
+        kw = dict(w=0.08, h=0.12) if a.quick else {}
+        stresses = (20.0, 80.0) if a.quick else CONFINING_STRESSES_KPA
+        if a.confining_stress_kPa is not None:
+            stresses = tuple(a.confining_stress_kPa)
+        return biaxial(p, seeds=tuple(range(a.seeds)), stresses=stresses,
+                       max_strain=a.max_strain, **kw)
+    if a.test == "restitution":
+        kw = dict(speeds=(1.0,), phases=2) if a.quick else {}
+        return restitution(p, dt, **kw)
+    return repose(p, w=0.08, h=0.1, settle_s=0.2) if a.quick else repose(p)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point (see the module docstring); returns the exit status.
+    Bad input is an argparse usage error (exit status 2) quoting the reason."""
     ap = argparse.ArgumentParser(prog="python -m soil.calibrate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("test", choices=["direct-shear", "ucs", "biaxial", "repose", "restitution"])
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     ap.add_argument("--params", default="sandy_clay_loam", choices=param_set_names())
-    ap.add_argument("--seeds", type=int, default=6, help="samples averaged (seeds 0..n-1)")
+    ap.add_argument("--seeds", type=int, default=None,
+                    help="direct-shear, biaxial: samples averaged per stress (seeds 0..n-1, "
+                         "at least 1; default 6); refused by the others (ucs and repose run "
+                         "seed 0 only)")
     ap.add_argument("--quick", action="store_true",
                     help="tiny samples and short runs (checks the plumbing, not the physics)")
     ap.add_argument("--dt-s", default="default",
@@ -550,51 +686,34 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--max-strain applies to the ucs and biaxial tests only, not {a.test}")
     if not 0.0 < a.max_strain <= 0.5:
         ap.error(f"--max-strain {a.max_strain!r} must be in (0, 0.5]")
-    if a.seeds < 1:
+    if a.seeds is None:
+        a.seeds = 6
+    elif a.test not in ("direct-shear", "biaxial"):
+        ap.error(f"--seeds applies to the direct-shear and biaxial tests only, not {a.test} "
+                 "(one sample, seed 0)")
+    elif a.seeds < 1:
         ap.error(f"--seeds {a.seeds} must be at least 1")
     if a.dt_s != "default" and a.test != "restitution":
         ap.error(f"--dt-s applies to the restitution test only, not {a.test}")
+    dt: float | str | None = None
+    if a.dt_s == "stable":
+        dt = "stable"
+    elif a.dt_s != "default":
+        try:
+            dt = float(a.dt_s)
+        except ValueError:
+            dt = math.nan
+        if not (math.isfinite(dt) and dt > 0):
+            ap.error(f"--dt-s {a.dt_s!r} must be 'default', 'stable' or seconds > 0")
     t0 = time.perf_counter()
-    if a.test == "direct-shear":
-        kw = dict(w=0.1, h=0.06, distance=0.003) if a.quick else {}
-        stresses = (100.0, 400.0) if a.quick else NORMAL_STRESSES_KPA
-        if a.normal_stress_kPa is not None:
-            stresses = tuple(a.normal_stress_kPa)
-        out = direct_shear(p, seeds=tuple(range(a.seeds)), stresses=stresses, **kw)
-    elif a.test == "ucs":
-        out = (ucs(p, w=0.08, h=0.12, max_strain=a.max_strain) if a.quick
-               else ucs(p, max_strain=a.max_strain))
-    elif a.test == "biaxial":
-        kw = dict(w=0.08, h=0.12) if a.quick else {}
-        stresses = (20.0, 80.0) if a.quick else CONFINING_STRESSES_KPA
-        if a.confining_stress_kPa is not None:
-            stresses = tuple(a.confining_stress_kPa)
-        try:
-            out = biaxial(p, seeds=tuple(range(a.seeds)), stresses=stresses,
-                          max_strain=a.max_strain, **kw)
-        except ValueError as exc:  # too short a compression for the smoothing
-            ap.error(f"--max-strain {a.max_strain!r}: {exc}")
-    elif a.test == "restitution":
-        if a.dt_s in ("default", "stable"):
-            dt = None if a.dt_s == "default" else "stable"
-        else:
-            try:
-                dt = float(a.dt_s)
-            except ValueError:
-                dt = math.nan
-            if not (math.isfinite(dt) and dt > 0):
-                ap.error(f"--dt-s {a.dt_s!r} must be 'default', 'stable' or seconds > 0")
-        kw = dict(speeds=(1.0,), phases=2) if a.quick else {}
-        try:
-            out = restitution(p, dt, **kw)
-        except ValueError as exc:  # a step above the stable one
-            ap.error(f"--dt-s {a.dt_s!r}: {exc}")
-    else:
-        out = repose(p, w=0.08, h=0.1, settle_s=0.2) if a.quick else repose(p)
+    try:
+        out = _run(a, p, dt)
+    except ValueError as exc:  # bad input found by the test (e.g. a bin too small)
+        ap.error(f"{a.test}: {exc}")
     out["wall_s"] = time.perf_counter() - t0
     out["quick"] = bool(a.quick)
     if a.json:
-        print(json.dumps(out))
+        print(json.dumps(json_safe(out), allow_nan=False))
     else:
         for k, v in out.items():
             print(f"{k}: {v}")

@@ -9,7 +9,14 @@ import sys
 import pytest
 
 import soil
-from soil.calibrate import direct_shear, first_peak, mohr_coulomb_from_peaks
+from soil.calibrate import (
+    direct_shear,
+    first_peak,
+    json_safe,
+    mohr_coulomb_from_peaks,
+    params_changed,
+    shear_peak,
+)
 
 
 def run_cmd(*args):
@@ -29,6 +36,11 @@ def test_direct_shear_json_structure():
     assert r["normal_stress_kPa"][0] == pytest.approx(100.0, rel=0.25)
     assert r["normal_stress_kPa"][1] == pytest.approx(400.0, rel=0.25)
     assert all(t > 0 for t in r["peak_shear_kPa"])
+    # per normal stress, one flag per sample: was a true peak reached within the travel?
+    assert len(r["peak_reached"]) == 2 and all(len(f) == 1 for f in r["peak_reached"])
+    assert all(isinstance(x, bool) for f in r["peak_reached"] for x in f)
+    assert r["shear_distance_m"] == 0.003  # the quick travel
+    assert r["params_changed"] == {}
 
 
 def test_direct_shear_takes_normal_stresses(capsys):
@@ -84,6 +96,9 @@ def test_param_overrides_and_max_strain_are_checked(capsys):
     weak = run_cmd("ucs", "--quick", "--params", "paper_table3", "--param",
                    "bond_kn_Pa_m=2.04e7")
     assert weak["peak_stress_kPa"] < base["peak_stress_kPa"]  # softer bonds, less stress
+    # the override is recorded beside the set's name
+    assert weak["params"] == "paper_table3" and weak["params_changed"] == {"bond_kn_Pa_m": 2.04e7}
+    assert base["params_changed"] == {}
     for bad, word in ((["--param", "no_such_field=1"], "no_such_field"),
                       (["--param", "bond_kn_Pa_m=stiff"], "bond_kn_Pa_m=stiff"),
                       (["--max-strain", "0.9"], "--max-strain")):
@@ -162,7 +177,7 @@ def test_biaxial_json_structure_and_servo(capsys):
     _refuses_bad_stresses(capsys, "biaxial", "--confining-stress-kPa")
     with pytest.raises(SystemExit):  # too short a compression for the smoothing
         main(["biaxial", "--quick", "--max-strain", "0.002"])
-    assert "--max-strain 0.002" in capsys.readouterr().err
+    assert "max_strain = 0.002 gives" in capsys.readouterr().err
 
 
 def test_biaxial_bonds_carry_the_cohesion():
@@ -188,3 +203,120 @@ def test_calibrated_direct_shear_matches_paper():
     # targets from the issue: cohesion within 15 % of 24.41 kPa, phi within 3 deg of 31.62
     assert r["cohesion_kPa"] == pytest.approx(24.41, rel=0.15)
     assert r["friction_angle_deg"] == pytest.approx(31.62, abs=3.0)
+
+
+def test_shear_peak_says_whether_a_peak_was_reached():
+    """The direct shear's peak is the largest 5-step moving mean; it is a true peak only
+    where the stress falls 10 % below it before the curve ends. A curve still rising at the
+    end reports the mean centred two steps before the end (the zero-padded last two means
+    are biased low), not a peak; a level curve with rattle is no peak either."""
+    import numpy as np
+
+    rising = np.linspace(0.0, 100.0, 50)
+    k, tau, peaked = shear_peak(rising)
+    assert k == 47 and tau == pytest.approx(rising[45:50].mean()) and not peaked
+    softening = np.concatenate([np.linspace(0.0, 100.0, 20), np.full(30, 70.0)])
+    k, tau, peaked = shear_peak(softening)
+    assert k < 20 and peaked
+    rng = np.random.default_rng(0)
+    level = np.concatenate([np.linspace(0.0, 100.0, 20), 100.0 + rng.uniform(-2, 2, 30)])
+    assert not shear_peak(level)[2]
+    with pytest.raises(ValueError, match="shear_kpa"):
+        shear_peak(np.ones(4))
+
+
+def test_once_functions_refuse_bad_stresses():
+    """A normal or confining stress that is not a finite number > 0 is a ValueError naming
+    it (before any sample is built); so is a travel shorter than the smoothing."""
+    import math
+
+    from soil.calibrate import biaxial_once, direct_shear_once
+
+    p = soil.get_params("paper_table3")
+    for bad in (0.0, -100.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="sigma_kpa"):
+            direct_shear_once(p, bad)
+        with pytest.raises(ValueError, match="sigma3_kpa"):
+            biaxial_once(p, bad)
+    with pytest.raises(ValueError, match="distance"):
+        direct_shear_once(p, 100.0, distance=0.0)
+
+
+def test_params_changed_lists_the_overrides():
+    p = soil.get_params("paper_table3")
+    assert params_changed(p) == {}
+    q = p.replace(bond_sigma_Pa=2.45e5, friction_soil=0.5)
+    assert params_changed(q) == {"bond_sigma_Pa": 2.45e5, "friction_soil": 0.5}
+    # a set that is not a named one: every field
+    assert params_changed(p.replace(name="mine")) == p.replace(name="mine").to_dict()
+
+
+def test_json_is_strict(monkeypatch, capsys):
+    """Non-finite numbers (a failed fit, a heap too flat to measure) print as null, never
+    as the bare NaN or Infinity that strict JSON parsers refuse."""
+    import math
+
+    import numpy as np
+
+    import soil.calibrate as cal
+
+    assert json_safe({"a": math.nan, "b": [1.0, math.inf, (np.float64(-np.inf),)], "c": "x",
+                      "d": True, "e": 2}) == {"a": None, "b": [1.0, None, [None]], "c": "x",
+                                              "d": True, "e": 2}
+
+    def flat_heap(params, **kw):
+        return {"test": "repose", "params": params.name, "angle_deg": math.nan,
+                "angles_deg": []}
+
+    monkeypatch.setattr(cal, "repose", flat_heap)
+    assert cal.main(["repose", "--quick", "--json"]) == 0
+    out = capsys.readouterr().out
+
+    def refuse(name):
+        raise AssertionError(f"non-strict JSON constant {name}")
+
+    r = json.loads(out, parse_constant=refuse)
+    assert r["angle_deg"] is None
+
+
+def test_seeds_refused_where_one_sample_is_run(capsys):
+    """ucs, repose and restitution run one sample: --seeds is a usage error for them (it
+    was silently ignored), naming the flag; for direct-shear and biaxial it must be >= 1."""
+    from soil.calibrate import main
+
+    for test in ("ucs", "repose", "restitution"):
+        with pytest.raises(SystemExit) as e:
+            main([test, "--quick", "--seeds", "3"])
+        assert e.value.code == 2
+        assert "--seeds applies to the direct-shear and biaxial tests only" in \
+            capsys.readouterr().err
+    for test in ("direct-shear", "biaxial"):
+        with pytest.raises(SystemExit):
+            main([test, "--quick", "--seeds", "0"])
+        assert "--seeds 0 must be at least 1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("test", ["direct-shear", "ucs", "biaxial", "repose"])
+def test_bad_input_is_a_usage_error_quoting_it(test, capsys):
+    """A ValueError of the test itself (here: particles too large for the sample) is a
+    usage error (status 2) quoting it, in every subcommand, with no traceback and no
+    unrelated flag blamed."""
+    from soil.calibrate import main
+
+    with pytest.raises(SystemExit) as e:
+        main([test, "--quick", "--param", "radius_m=0.03", "bonding_radius_m=0.032"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    line = err.splitlines()[-1]  # the error line (the usage lines above list every flag)
+    assert line.startswith(f"python -m soil.calibrate: error: {test}: length_m=")
+    assert "particle radii" in line and "--max-strain" not in line
+    assert "Traceback" not in err
+
+
+def test_restitution_bad_step_is_a_usage_error(capsys):
+    from soil.calibrate import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["restitution", "--quick", "--dt-s", "1.0"])
+    assert e.value.code == 2
+    assert "error: restitution: dt_s=1.0 is above the stable time step" in capsys.readouterr().err
