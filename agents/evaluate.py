@@ -5,20 +5,29 @@
         [--jobs 2] [--only PPO "regression optimum" ...]
 
 Reports per policy: mean return with a 95 % confidence interval (Student t over
-episodes), mean and peak shaft torque and bending moment, time to till the bin, tilled
-depth and bite pitch. Policies: the PPO model (if given, with the ``vecnormalize.pkl``
-beside it), the paper's regression optimum and field points as constants, the best
-constant of a sweep CSV (``--sweep-csv``, from ``python -m agents.sweep``), the load
-feedback controller and random actions. ``--only`` keeps the policies whose names contain
-one of the given strings; ``--jobs N`` runs the episodes in N worker processes (one numba
-thread each; the results are the same as with one job: each episode is seeded).
+episodes; none, ``null`` in the JSON, for one episode), mean and peak shaft torque and
+bending moment (see :func:`run_episode`), time to till the bin, tilled depth and bite
+pitch. Policies: the PPO model (if given, with its VecNormalize statistics:
+``vecnormalize.pkl`` beside it, or a checkpoint's own, see
+``agents.policies.find_vecnormalize``; a warning if there are none), the paper's
+regression optimum and field points as constants (those outside the env's speed ranges
+left out, with a note), the best constant of a sweep CSV (``--sweep-csv``, from
+``python -m agents.sweep``; refused if outside the env's ranges), the load feedback
+controller and random actions. Policy names must differ. ``--only`` keeps the policies
+whose names contain one of the given strings; ``--jobs N`` runs the episodes in N worker
+processes (one numba thread each; the results are the same as with one job: each episode
+is seeded).
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import contextlib
+import io
 import math
 import sys
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +60,15 @@ def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> d
     """One episode; returns its summary (and per-step traces when ``record``).
 
     ``terms`` holds the return split by reward term: the sum over the episode of each
-    ``info["reward_<name>"]``, keyed by ``<name>`` (they add up to ``return``)."""
+    ``info["reward_<name>"]``, keyed by ``<name>`` (they add up to ``return``).
+
+    ``torque_mean_Nm`` / ``bending_mean_Nm`` are the means over the steps of
+    ``info["shaft_torque_Nm"]`` / ``info["bending_moment_Nm"]``; ``torque_peak_Nm`` /
+    ``bending_peak_Nm`` are the step peak (``info["shaft_torque_peak_Nm"]`` /
+    ``info["bending_moment_peak_Nm"]``) of largest magnitude, its sign kept. On the DEM
+    backend the loads are magnitudes, so this is their maximum; the regression backend
+    reports the equations' signed values (the shaft torque is negative, and 0 on steps off
+    the bin), whose maximum would be 0."""
     policy.reset(seed)
     obs, info = env.reset(seed=seed)
     total = 0.0
@@ -85,9 +102,9 @@ def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> d
         "time_s": info["sim_time_s"],
         "steps": steps,
         "torque_mean_Nm": float(t[:, 0].mean()),
-        "torque_peak_Nm": float(t[:, 1].max()),
+        "torque_peak_Nm": _signed_peak(t[:, 1]),
         "bending_mean_Nm": float(m[:, 0].mean()),
-        "bending_peak_Nm": float(m[:, 1].max()),
+        "bending_peak_Nm": _signed_peak(m[:, 1]),
         "depth_mm": float(np.mean(depth)) if depth else 0.0,
         "pitch_mm": float(info["pitch_mm"]),
         "terms": terms,
@@ -97,37 +114,93 @@ def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> d
     return out
 
 
-def _t95(n: int) -> float:
-    """Two-sided 95 % Student t quantile for n - 1 degrees of freedom."""
-    table = {
-        1: 12.706,
-        2: 4.303,
-        3: 3.182,
-        4: 2.776,
-        5: 2.571,
-        6: 2.447,
-        7: 2.365,
-        8: 2.306,
-        9: 2.262,
-        10: 2.228,
-        12: 2.179,
-        15: 2.131,
-        20: 2.086,
-        30: 2.042,
-    }
-    dof = max(n - 1, 1)
-    keys = sorted(table)
-    for k in keys:
-        if dof <= k:
-            return table[k]
-    return 1.96
+def _signed_peak(x: np.ndarray) -> float:
+    """The entry of largest magnitude, its sign kept (the first of equal magnitudes)."""
+    return float(x[int(np.argmax(np.abs(x)))])
+
+
+def _beta_cf(a: float, b: float, x: float) -> float:
+    """Continued fraction of the regularised incomplete beta function (modified Lentz)."""
+    tiny = 1e-300
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 100_000):
+        m2 = 2 * m
+        for aa in (m * (b - m) * x / ((qam + m2) * (a + m2)),
+                   -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))):
+            d = 1.0 + aa * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + aa / c
+            c = c if abs(c) > tiny else tiny
+            h *= d * c
+        if abs(d * c - 1.0) < 1e-15:
+            return h
+    raise ArithmeticError(f"incomplete beta continued fraction: no convergence ({a}, {b}, {x})")
+
+
+def _t_two_sided_tail(t: float, dof: int) -> float:
+    """P(|T| > t) for Student's t with ``dof`` degrees of freedom: I_x(dof/2, 1/2) with
+    x = dof / (dof + t^2) (1 - x computed directly, for precision)."""
+    a, b = dof / 2.0, 0.5
+    x, y = dof / (dof + t * t), t * t / (dof + t * t)
+    if y <= 0.0:
+        return 1.0
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
+                     + a * math.log(x) + b * math.log(y))
+    if x < (a + 1.0) / (a + b + 2.0):
+        return front * _beta_cf(a, b, x) / a
+    return 1.0 - front * _beta_cf(b, a, y) / b
+
+
+#: The standard normal 97.5 % quantile.
+_Z975 = 1.959963984540054
+
+
+def t95(dof: int) -> float:
+    """The two-sided 95 % Student t quantile (the 97.5 % point) for ``dof`` >= 1 degrees of
+    freedom: 12.706 for 1, 2.262 for 9, 1.984 for 100, 1.960 in the limit.
+
+    Below 1000 degrees of freedom, bisection on the t distribution's tail (the regularised
+    incomplete beta function, from ``math.lgamma`` and its continued fraction) to double
+    precision; from 1000 up, the Cornish-Fisher expansion in 1/dof to the fourth order
+    (error below 1e-14 there). Raises ValueError for anything but an integer >= 1."""
+    if isinstance(dof, bool) or not isinstance(dof, (int, np.integer)) or dof < 1:
+        raise ValueError(f"dof = {dof!r} must be an integer >= 1 (degrees of freedom)")
+    return _t95_of(int(dof))
+
+
+@cache
+def _t95_of(dof: int) -> float:
+    """:func:`t95` of a checked ``dof``."""
+    if dof >= 1000:
+        z = _Z975
+        g = ((z**3 + z) / 4,
+             (5 * z**5 + 16 * z**3 + 3 * z) / 96,
+             (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384,
+             (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / 92160)
+        return z + sum(gk / dof ** (k + 1) for k, gk in enumerate(g))
+    lo, hi = 0.0, 2.0
+    while _t_two_sided_tail(hi, dof) > 0.05:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        if _t_two_sided_tail(mid, dof) > 0.05:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
-    """Mean and 95 % interval of the return, means of the other figures and of the return's
-    terms (``return_terms``, by reward term name, when the episodes carry them)."""
+    """Mean and 95 % interval of the return (Student t, :func:`t95`; NaN bounds for one
+    episode), means of the other figures and of the return's terms (``return_terms``, by
+    reward term name, when the episodes carry them)."""
     r = np.array([e["return"] for e in episodes])
-    half = _t95(len(r)) * r.std(ddof=1) / math.sqrt(len(r)) if len(r) > 1 else float("nan")
+    half = t95(len(r) - 1) * r.std(ddof=1) / math.sqrt(len(r)) if len(r) > 1 else float("nan")
     keys = (
         "time_s",
         "torque_mean_Nm",
@@ -160,7 +233,9 @@ def evaluate(
     seed0: int = EVAL_SEED0,
     progress: bool = True,
 ) -> dict[str, dict[str, Any]]:
-    """Every policy on the seeds ``seed0 .. seed0 + episodes - 1``; returns summaries."""
+    """Every policy on the seeds ``seed0 .. seed0 + episodes - 1``; returns summaries keyed
+    by policy name (ValueError if two policies share a name)."""
+    check_unique_names([p.name for p in policies])
     env = gym.make("ShovelSoil-v0", **env_kwargs)
     results = {}
     for pol in policies:
@@ -175,6 +250,14 @@ def evaluate(
         results[pol.name] = summarise(eps)
     env.close()
     return results
+
+
+def check_unique_names(names: list[str]) -> None:
+    """Raise ValueError naming the duplicates if two policies share a name (the results are
+    keyed by name: one would overwrite the other)."""
+    dup = sorted(n for n, c in collections.Counter(names).items() if c > 1)
+    if dup:
+        raise ValueError(f"policy names must differ; given more than once: {dup}")
 
 
 def format_table(results: dict[str, dict[str, Any]]) -> str:
@@ -204,8 +287,14 @@ def format_table(results: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def best_constant_from_csv(path: str | Path) -> ConstantPolicy | None:
-    """The best constant policy of a sweep CSV (columns forward_mps, shaft_rpm, return_mean)."""
+def best_constant_from_csv(path: str | Path, env: Any | None = None) -> ConstantPolicy | None:
+    """The best constant policy of a sweep CSV (columns forward_mps, shaft_rpm, return_mean;
+    None if the file is missing or has no rows), named ``best constant V m/s N r/min``.
+
+    With ``env`` (a ShovelSoil env, wrapped or not), a best point outside the env's speed
+    ranges raises ValueError naming the file (the policy would be clipped and reported under
+    speeds it did not run at). A CSV whose rows were made with different settings (the
+    ``settings`` column of ``agents.sweep``; older CSVs have none) raises ValueError too."""
     import csv
 
     p = Path(path)
@@ -215,13 +304,19 @@ def best_constant_from_csv(path: str | Path) -> ConstantPolicy | None:
         rows = list(csv.DictReader(fh))
     if not rows:
         return None
+    settings = {r.get("settings") or "" for r in rows}
+    if len(settings) > 1:
+        raise ValueError(f"sweep CSV {str(p)!r} mixes rows of different settings "
+                         f"({sorted(settings)}): its best constant would compare unlike runs")
     best = max(rows, key=lambda r: float(r["return_mean"]))
-    return ConstantPolicy(
-        float(best["forward_mps"]),
-        float(best["shaft_rpm"]),
-        name=f"best constant {float(best['forward_mps']):.2f} m/s "
-        f"{float(best['shaft_rpm']):.0f} r/min",
-    )
+    v, n = float(best["forward_mps"]), float(best["shaft_rpm"])
+    if env is not None:
+        try:
+            env.unwrapped.check_setpoints(v, n)
+        except ValueError as exc:
+            raise ValueError(f"sweep CSV {str(p)!r}: its best constant ({v:g} m/s, {n:g} r/min) "
+                             f"is outside this env's speed ranges: {exc}") from None
+    return ConstantPolicy(v, n, name=f"best constant {v:g} m/s {n:g} r/min")
 
 
 def plot_episode(env_kwargs: dict[str, Any], policies: list[Any], seed: int, path: Path) -> Path:
@@ -280,7 +375,8 @@ def _episode_task(task: tuple) -> tuple[str, int, dict[str, Any]]:
     """Worker: one episode of the named default policy (policies are rebuilt here: a
     loaded SB3 model does not travel between processes)."""
     model, sweep_csv, name, env_kwargs, seed, constants = task
-    pol = next(p for p in default_policies(model, sweep_csv, constants) if p.name == name)
+    pols = default_policies(model, sweep_csv, constants, env_kwargs, quiet=True)
+    pol = next(p for p in pols if p.name == name)
     env = gym.make("ShovelSoil-v0", **env_kwargs)
     try:
         return name, seed, run_episode(env, pol, seed)
@@ -302,9 +398,15 @@ def evaluate_parallel(
     in ``jobs`` processes.
 
     Every (policy, seed) episode is an independent task; the summaries equal those of a
-    serial run (episodes are deterministic given the seed).
+    serial run (episodes are deterministic given the seed). ValueError for a name given
+    twice or one that is not a default policy's.
     """
     cs = [(float(v), float(n)) for v, n in constants or []]
+    check_unique_names(names)
+    known = {p.name for p in default_policies(model, sweep_csv, cs, env_kwargs)}
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ValueError(f"names = {unknown}: not among the default policies {sorted(known)}")
     tasks = [(model, sweep_csv, n, env_kwargs, seed0 + k, cs) for k in range(episodes)
              for n in names]
     eps: dict[str, dict[int, dict]] = {n: {} for n in names}
@@ -314,30 +416,61 @@ def evaluate_parallel(
     return {n: summarise([eps[n][s] for s in sorted(eps[n])]) for n in names}
 
 
+def _range_env(env_kwargs: dict[str, Any] | None) -> gym.Env:
+    """An env with ``env_kwargs``' speed ranges, for checking set-points: on the regression
+    backend (the ranges do not depend on the backend, and it is built in milliseconds)."""
+    kw = dict(env_kwargs or {})
+    if kw.get("backend", "dem") in ("dem", "regression"):
+        kw["backend"] = "regression"
+    return gym.make("ShovelSoil-v0", **kw)
+
+
 def default_policies(model: str | None, sweep_csv: str | None,
-                     constants: list[tuple[float, float]] | None = None) -> list[Any]:
+                     constants: list[tuple[float, float]] | None = None,
+                     env_kwargs: dict[str, Any] | None = None,
+                     quiet: bool = False) -> list[Any]:
     """PPO (if a model is given), the paper's constants, the sweep's best, feedback, random,
     and a :class:`ConstantPolicy` for each (forward m/s, shaft r/min) of ``constants``
-    (named ``constant V m/s N r/min``)."""
+    (named ``constant V m/s N r/min``).
+
+    Checked against the speed ranges of the env made with ``env_kwargs`` (None: the
+    default env): the paper's constants outside them are left out with a note on stderr
+    (they are fixed defaults, not asked for); a sweep's best or an extra constant outside
+    them raises ValueError, as do two policies of the same name. The PPO model's
+    VecNormalize statistics are :func:`agents.policies.find_vecnormalize`'s (a warning on
+    stderr if there are none). ``quiet`` silences those notes and the warning (for a caller
+    that builds the policies again, as the worker tasks of :func:`evaluate_parallel` do)."""
     pols: list[Any] = []
-    if model:
-        vn = Path(model).with_name("vecnormalize.pkl")
-        pols.append(SB3Policy(model, vn if vn.exists() else None))
-    pols.extend(paper_baselines())
-    if sweep_csv:
-        best = best_constant_from_csv(sweep_csv)
-        if best is not None:
-            pols.append(best)
-    pols.append(LoadFeedbackPolicy())
-    pols.append(RandomPolicy())
-    pols.extend(ConstantPolicy(v, n) for v, n in constants or [])
+    sink = io.StringIO()
+    with contextlib.redirect_stderr(sink) if quiet else contextlib.nullcontext():
+        if model:
+            pols.append(SB3Policy(model))
+        env = _range_env(env_kwargs)
+        try:
+            pols.extend(paper_baselines(env))
+            if sweep_csv:
+                best = best_constant_from_csv(sweep_csv, env)
+                if best is not None:
+                    pols.append(best)
+            pols.append(LoadFeedbackPolicy())
+            pols.append(RandomPolicy())
+            for v, n in constants or []:
+                try:
+                    env.unwrapped.check_setpoints(v, n)
+                except ValueError as exc:
+                    raise ValueError(f"constant ({v!r} m/s, {n!r} r/min): {exc}") from None
+                pols.append(ConstantPolicy(v, n))
+        finally:
+            env.close()
+    check_unique_names([p.name for p in pols])
     return pols
 
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description="evaluate policies on ShovelSoil-v0")
-    ap.add_argument("--model", default=None, help="SB3 PPO zip (vecnormalize.pkl beside it)")
+    ap.add_argument("--model", default=None, help="SB3 PPO zip (vecnormalize.pkl beside it, "
+                    "or a checkpoint's <prefix>_vecnormalize_<N>_steps.pkl)")
     ap.add_argument("--episodes", type=int_at_least(1), default=10)
     ap.add_argument("--json", default=None, help="write the results here")
     ap.add_argument("--backend", default=None, choices=["dem", "regression"])
@@ -373,9 +506,11 @@ def main(argv: list[str] | None = None) -> None:
         for v, n in constants:
             probe.unwrapped.check_setpoints(v, n)
         probe.close()
+        # the sweep's best and the paper's constants against the ranges, names unique
+        # (quiet with --jobs: evaluate_parallel builds them again, with the notes)
+        pols = default_policies(args.model, args.sweep_csv, constants, kw, quiet=args.jobs > 1)
     except (TypeError, ValueError) as exc:
         ap.error(str(exc))
-    pols = default_policies(args.model, args.sweep_csv, constants)
     if args.only:
         pols = [p for p in pols if any(s in p.name for s in args.only)]
         if not pols:

@@ -12,11 +12,14 @@ Baselines (issue 6):
 * :class:`LoadFeedbackPolicy`: a proportional controller that slows the machine when the
   last step's peak shaft torque rises above a reference.
 * :class:`RandomPolicy`: uniform random actions (seeded).
-* :class:`SB3Policy`: a trained Stable-Baselines3 model with its VecNormalize statistics.
+* :class:`SB3Policy`: a trained Stable-Baselines3 model with its VecNormalize statistics
+  (found by :func:`find_vecnormalize`).
 """
 
 from __future__ import annotations
 
+import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +29,51 @@ import numpy as np
 OBS_TORQUE_PEAK = 7
 
 
+#: A CheckpointCallback model file, ``<prefix>_<N>_steps.zip``.
+_CHECKPOINT_ZIP = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
+
+
+def find_vecnormalize(model_path: str | Path) -> Path | None:
+    """The VecNormalize statistics saved with a model zip, or None if there are none.
+
+    For a checkpoint ``<prefix>_<N>_steps.zip`` (Stable-Baselines3's CheckpointCallback) the
+    checkpoint's own ``<prefix>_vecnormalize_<N>_steps.pkl`` beside it; otherwise (or if
+    that file is missing) ``vecnormalize.pkl`` beside the zip (``train.py``'s ``model.zip``
+    and ``best/best_model.zip``). A model trained without normalisation has none."""
+    model = Path(model_path)
+    m = _CHECKPOINT_ZIP.match(model.name)
+    if m is not None:
+        ckpt = model.with_name(f"{m['prefix']}_vecnormalize_{m['steps']}_steps.pkl")
+        if ckpt.is_file():
+            return ckpt
+    beside = model.with_name("vecnormalize.pkl")
+    return beside if beside.is_file() else None
+
+
+def warn_no_vecnormalize(model_path: str | Path, consequence: str) -> None:
+    """Tell stderr that no VecNormalize statistics were found for ``model_path``."""
+    print(
+        f"warning: no VecNormalize statistics found for {str(model_path)!r} (looked for "
+        "vecnormalize.pkl beside it, or <prefix>_vecnormalize_<N>_steps.pkl for a checkpoint "
+        f"<prefix>_<N>_steps.zip): {consequence}. That is right only for a model trained "
+        "without normalisation.",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
 class ConstantPolicy:
-    """Constant forward speed (m/s) and shaft speed (r/min), clipped to the env's ranges."""
+    """Constant forward speed (m/s) and shaft speed (r/min), clipped to the env's ranges
+    (the commands that build one check the speeds against the env first: see
+    ``agents.evaluate.default_policies``).
+
+    The default name, ``constant V m/s N r/min``, writes both speeds with six significant
+    digits (``:g``), so that different constants get different names."""
 
     def __init__(self, forward_mps: float, shaft_rpm: float, name: str | None = None) -> None:
         self.forward_mps = float(forward_mps)
         self.shaft_rpm = float(shaft_rpm)
-        self.name = name or f"constant {self.forward_mps:.2f} m/s {self.shaft_rpm:.0f} r/min"
+        self.name = name or f"constant {self.forward_mps:g} m/s {self.shaft_rpm:g} r/min"
 
     def reset(self, seed: int | None = None) -> None:
         """Nothing to reset."""
@@ -92,7 +133,11 @@ class RandomPolicy:
 
 
 class SB3Policy:
-    """A trained SB3 model (deterministic actions) with its saved VecNormalize statistics."""
+    """A trained SB3 model (deterministic actions) with its saved VecNormalize statistics.
+
+    ``vecnormalize_path``: the statistics file; None, or a file that does not exist, means
+    :func:`find_vecnormalize`'s (beside the zip, or the checkpoint's own). If there are
+    none, the policy acts on raw observations and says so on stderr."""
 
     def __init__(
         self, model_path: str | Path, vecnormalize_path: str | Path | None = None, name: str = "PPO"
@@ -105,7 +150,13 @@ class SB3Policy:
         self.obs_rms = None
         self.clip_obs = 10.0
         self.epsilon = 1e-8
-        if vecnormalize_path is not None and Path(vecnormalize_path).exists():
+        if vecnormalize_path is None or not Path(vecnormalize_path).is_file():
+            vecnormalize_path = find_vecnormalize(model_path)
+        #: The statistics file used (None: raw observations).
+        self.vecnormalize_path = None if vecnormalize_path is None else Path(vecnormalize_path)
+        if vecnormalize_path is None:
+            warn_no_vecnormalize(model_path, "the policy acts on unnormalised observations")
+        else:
             with open(vecnormalize_path, "rb") as fh:
                 vn = pickle.load(fh)
             if getattr(vn, "norm_obs", False):
@@ -129,10 +180,25 @@ class SB3Policy:
         return np.asarray(action, dtype=np.float32)
 
 
-def paper_baselines(shaft_range_rpm: tuple[float, float] | None = None) -> list:
-    """The constant policies of the paper: its regression optimum and its two field points."""
-    return [
+def paper_baselines(env: Any | None = None) -> list[ConstantPolicy]:
+    """The constant policies of the paper: its regression optimum and its two field points.
+
+    With ``env`` (a ShovelSoil env, wrapped or not), a point outside the env's speed ranges
+    (``env.unwrapped.check_setpoints``) is left out, with a note on stderr saying why: it
+    would be clipped and reported under speeds it did not run at."""
+    pols = [
         ConstantPolicy(0.45, 140.0, name="regression optimum 0.45 m/s 140 r/min"),
         ConstantPolicy(0.2, 90.0, name="field point 0.2 m/s 90 r/min"),
         ConstantPolicy(0.3, 140.0, name="field point 0.3 m/s 140 r/min"),
     ]
+    if env is None:
+        return pols
+    kept = []
+    for p in pols:
+        try:
+            env.unwrapped.check_setpoints(p.forward_mps, p.shaft_rpm)
+        except ValueError as exc:
+            print(f"note: the paper's baseline {p.name!r} is left out: {exc}", file=sys.stderr)
+            continue
+        kept.append(p)
+    return kept

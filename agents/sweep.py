@@ -6,9 +6,13 @@
 Resumable: points already in the CSV are skipped, and the CSV is rewritten whole after
 each new point (never half-written). Columns: forward_mps, shaft_rpm, episodes,
 return_mean, return_ci_lo, return_ci_hi, torque_peak_Nm, bending_peak_Nm, time_s,
-depth_mm. The seeds are ``SWEEP_SEED0`` and up by default: not the evaluation's held-out
-seeds, so the best constant is chosen on other soil than it is then compared on.
-``--jobs N`` evaluates the grid points in N worker processes.
+depth_mm, settings. ``settings`` is the run's settings as a JSON object (episodes, env
+arguments with the backend, first seed: :func:`run_settings`); resuming with other
+settings is refused, as is resuming onto a CSV without that column (written before it
+existed: delete it or give another ``--out``). Such a CSV still reads for
+``agents.evaluate.best_constant_from_csv``. The seeds are ``SWEEP_SEED0`` and up by
+default: not the evaluation's held-out seeds, so the best constant is chosen on other soil
+than it is then compared on. ``--jobs N`` evaluates the grid points in N worker processes.
 """
 
 from __future__ import annotations
@@ -16,8 +20,10 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -41,10 +47,38 @@ COLUMNS = (
     "time_s",
     "depth_mm",
 )
+#: The column of the run's settings (JSON); CSVs written before it lack it.
+SETTINGS = "settings"
+
+
+def run_settings(env_kwargs: dict[str, Any], episodes: int, seed0: int) -> str:
+    """The settings a sweep's rows depend on, as the canonical JSON text of its ``settings``
+    column: episodes per point, the env arguments (the backend among them; tuples written
+    as lists) and the first seed. Not the worker count: that changes no result."""
+    return json.dumps({"episodes": int(episodes), "env_kwargs": env_kwargs, "seed0": int(seed0)},
+                      sort_keys=True, default=repr)
+
+
+def check_resumable(path: Path, rows: list[dict[str, str]], settings: str) -> None:
+    """Raise ValueError unless every row already in ``path`` was made with ``settings``
+    (:func:`run_settings`): the rows of a resumed sweep must be comparable."""
+    legacy = sum(1 for r in rows if not r.get(SETTINGS))
+    if legacy:
+        raise ValueError(
+            f"--out {str(path)!r}: {legacy} of its {len(rows)} rows record no settings (a CSV "
+            "written before the settings column), so resuming cannot tell whether they were "
+            "made with these settings; delete it or give another --out")
+    other = sorted({r[SETTINGS] for r in rows} - {settings})
+    if other:
+        raise ValueError(
+            f"--out {str(path)!r} holds rows made with other settings, {other}, than this "
+            f"run's {settings}; resuming would mix them: delete it, give another --out, or "
+            "repeat those settings")
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
-    """Rows already in the CSV (none if it does not exist)."""
+    """Rows already in the CSV (none if it does not exist). The ``settings`` column may be
+    missing (CSVs written before it); the other columns of :data:`COLUMNS` may not."""
     if not path.exists():
         return []
     with open(path, newline="") as fh:
@@ -59,10 +93,10 @@ def read_rows(path: Path) -> list[dict[str, str]]:
 def write_rows(path: Path, rows: list[dict]) -> None:
     """Write the whole CSV atomically."""
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=COLUMNS)
+    w = csv.DictWriter(buf, fieldnames=(*COLUMNS, SETTINGS))
     w.writeheader()
     for r in rows:
-        w.writerow({k: r[k] for k in COLUMNS})
+        w.writerow({k: r[k] for k in (*COLUMNS, SETTINGS)})
     write_text(path, buf.getvalue())
 
 
@@ -75,8 +109,13 @@ def sweep(
     seed0: int = SWEEP_SEED0,
     jobs: int = 1,
 ) -> list[dict]:
-    """Evaluate every grid point not yet in ``out``; returns all rows."""
+    """Evaluate every grid point not yet in ``out``; returns all rows.
+
+    ValueError (before any episode) if ``out`` holds rows of other settings
+    (:func:`check_resumable`)."""
     rows = read_rows(out)
+    settings = run_settings(env_kwargs, episodes, seed0)
+    check_resumable(out, rows, settings)
     done = {(round(float(r["forward_mps"]), 6), round(float(r["shaft_rpm"]), 6)) for r in rows}
     todo = []
     for v in forward:
@@ -98,6 +137,7 @@ def sweep(
                 "bending_peak_Nm": s["bending_peak_Nm"],
                 "time_s": s["time_s"],
                 "depth_mm": s["depth_mm"],
+                SETTINGS: settings,
             }
         )
         write_rows(out, rows)
@@ -155,7 +195,7 @@ def main(argv: list[str] | None = None) -> None:
                 env.unwrapped.check_setpoints(float(v), float(n))
         env.close()
         check_output_path(args.out, "--out")
-        read_rows(args.out)
+        check_resumable(args.out, read_rows(args.out), run_settings(kw, args.episodes, args.seed))
     except (TypeError, ValueError) as exc:
         ap.error(str(exc))
     rows = sweep(args.out, fwd, sh, kw, args.episodes, args.seed, args.jobs)

@@ -14,6 +14,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 
 def is_real(value: Any) -> bool:
     """True for a real number: int, float or a numpy integer or floating scalar; False
@@ -88,9 +90,24 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     return atomic_write(path, _w)
 
 
+def strict_json(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN, inf; numpy's too) replaced by None, in
+    dicts, lists and tuples (tuples become lists), for strict JSON: Python's ``json`` would
+    write them as the bare ``NaN`` / ``Infinity`` that JSON does not allow."""
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [strict_json(v) for v in obj]
+    return obj
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> Path:
-    """Write a JSON file (indented, sorted keys) whole or not at all."""
-    return write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    """Write a strict JSON file (indented, sorted keys) whole or not at all: non-finite
+    floats are written as ``null`` (:func:`strict_json`), so a reader gets None for them."""
+    text = json.dumps(strict_json(obj), indent=2, sort_keys=True, allow_nan=False)
+    return write_text(path, text + "\n")
 
 
 def save_figure(fig: Any, path: str | os.PathLike, **kwargs: Any) -> Path:
@@ -100,9 +117,10 @@ def save_figure(fig: Any, path: str | os.PathLike, **kwargs: Any) -> Path:
 
 
 def print_results(res: dict[str, Any], as_json: bool, width: int = 24) -> None:
-    """Print a benchmark's figures: one JSON object, or aligned ``name value`` lines."""
+    """Print a command's figures: one strict JSON object (non-finite floats as null), or
+    aligned ``name value`` lines."""
     if as_json:
-        print(json.dumps(res))
+        print(json.dumps(strict_json(res), allow_nan=False))
         return
     for key, val in res.items():
         print(f"{key:{width}s} {val:.4g}" if isinstance(val, float) else f"{key:{width}s} {val}")

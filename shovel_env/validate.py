@@ -144,6 +144,10 @@ EQ14_PAPER = (-256.7248, -61.5872, -104.4889, -10.22914, -0.0907731, -0.388606, 
 #: which at 0.2 m/s, 90 r/min missed the first bite into the start face (64 bonds broken,
 #: the tip 32 mm deep at its step's end) and took the second bite as the entry.
 ENTRY_DEPTH_FRACTION = 0.5
+#: The tillage check's bite pitch is read over the turns that start this many time
+#: constants of the slower drive after the episode's start (5: within 0.7 % of the
+#: set-points), as the depth is read over the bin's interior.
+PITCH_SETTLE_TAUS = 5.0
 #: Secondary load statistic: per-turn peaks of the 1 ms |load| traces after a moving mean
 #: of this length (s). The plane DEM's bites are trains of particle impacts of a few ms
 #: (Figures: torque_*.png); a strain-gauge chain and the paper's "filtering out some
@@ -227,6 +231,8 @@ class Episode:
     firm_columns_mm: list[float] = field(default_factory=list)
     depth_info_mm: list[float] = field(default_factory=list)
     pitch_turns_mm: list[float] = field(default_factory=list)
+    pitch_turn_start_s: list[float] = field(default_factory=list)
+    pitch_settle_s: float = 0.0
     pitch_info_mm: list[float] = field(default_factory=list)
     trace_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trace_torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -400,6 +406,9 @@ def _summarise(
         order = np.maximum.accumulate(ang)  # the crank never turns back far; keep monotone
         x_b = np.interp(bounds, order, xs)
         ep.pitch_turns_mm = (np.diff(x_b) * 1e3).tolist()
+        ep.pitch_turn_start_s = np.interp(bounds[:-1], order, t_nodes).tolist()
+        ep.pitch_settle_s = PITCH_SETTLE_TAUS * max(sim.drive.tau_forward_s,
+                                                    sim.drive.tau_shaft_s)
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -818,7 +827,11 @@ def validate(cfg: Settings, progress: Progress | None = None,
         f = f[np.isfinite(f)]
         if len(f):
             firm_means.append(float(f.mean()))
-        pt = np.array(e.pitch_turns_mm[1:])  # drop the first (stalled) bite
+        # The bites once the drives have settled (the paper measured in "a stable working
+        # area"): turns that start PITCH_SETTLE_TAUS time constants after the start, which
+        # also drops the first (stalled) bite into the virgin face.
+        pt = np.array([x for x, t0 in zip(e.pitch_turns_mm, e.pitch_turn_start_s, strict=True)
+                       if t0 >= e.pitch_settle_s])
         if len(pt):
             pitch_means.append(float(pt.mean()))
             pitch_sds.append(float(pt.std(ddof=1)) if len(pt) > 1 else 0.0)

@@ -147,6 +147,7 @@ def test_train_save_load_evaluate_smoke(tmp_path: Path, backend: str) -> None:
         assert (tmp_path / name).exists(), name
     cfg = json.loads((tmp_path / "config.json").read_text())
     assert cfg["env_kwargs"]["backend"] == backend and cfg["timesteps"] == 256
+    assert cfg["timesteps_run"] == 256  # ppo.yml: one rollout of 256 steps
     pol = SB3Policy(tmp_path / "model.zip", tmp_path / "vecnormalize.pkl")
     env_kw = {"backend": backend, **({"bin_length_m": 0.6} if backend == "dem" else {})}
     res = evaluate([pol], env_kw, episodes=1, progress=False)
@@ -215,30 +216,79 @@ def test_ppo_rediscovers_the_paper_optimum(tmp_path: Path) -> None:
     assert abs(n - 140.0) <= 0.02 * (140.0 - 65.0)
 
 
-def test_train_continues_from_a_saved_model(tmp_path: Path) -> None:
-    """--init-model: the saved weights and observation statistics are the starting point."""
+def test_train_continues_from_a_saved_model(tmp_path: Path, capsys) -> None:
+    """--init-model: the saved weights and observation statistics are the starting point;
+    config.json records the loaded model's hyperparameters (not the YAML's) and the steps
+    run (whole rollouts); the best model and the checkpoints have their statistics, which
+    evaluation and --init-model find; without statistics both warn."""
     import pickle
+    import shutil
 
     import torch
     from stable_baselines3 import PPO
 
     import train
 
+    def count(path: Path) -> float:
+        with open(path, "rb") as fh:
+            return pickle.load(fh).obs_rms.count
+
     base = ["--backend", "regression", "--n-envs", "1", "--eval-episodes", "0", "--no-progress"]
-    train.main([*base, "--timesteps", "128", "--out", str(tmp_path / "a")])
-    train.main([*base, "--timesteps", "64", "--out", str(tmp_path / "b"),
-                "--init-model", str(tmp_path / "a" / "model.zip")])
-    cfg = json.loads((tmp_path / "b" / "config.json").read_text())
-    assert cfg["init_model"].endswith("model.zip")
-    with open(tmp_path / "a" / "vecnormalize.pkl", "rb") as fh:
-        n_a = pickle.load(fh).obs_rms.count
-    with open(tmp_path / "b" / "vecnormalize.pkl", "rb") as fh:
-        n_b = pickle.load(fh).obs_rms.count
+    a = tmp_path / "a"
+    train.main([*base, "--timesteps", "128", "--out", str(a)])
+    cfg_a = json.loads((a / "config.json").read_text())
+    # ppo.yml: rollouts of 256 steps, so 128 asked run 256
+    assert cfg_a["timesteps"] == 128 and cfg_a["timesteps_run"] == 256
+    assert cfg_a["steps_per_s"] == pytest.approx(256 / cfg_a["train_wall_s"], rel=1e-12)
+    assert cfg_a["hyperparameters_from"] == "config_file"
+    # one evaluation, at the run's last step: the best model's statistics are the final ones
+    assert (a / "best" / "best_model.zip").exists()
+    assert count(a / "best" / "vecnormalize.pkl") == count(a / "vecnormalize.pkl") > 256
+    ckpt = a / "ckpt" / "ppo_256_steps.zip"
+    assert count(a / "ckpt" / "ppo_vecnormalize_256_steps.pkl") == count(a / "vecnormalize.pkl")
+    for model, stats in ((a / "best" / "best_model.zip", a / "best" / "vecnormalize.pkl"),
+                         (ckpt, a / "ckpt" / "ppo_vecnormalize_256_steps.pkl")):
+        assert SB3Policy(model).vecnormalize_path == stats
+    capsys.readouterr()
+
+    # continue from the checkpoint, with another YAML: the model's hyperparameters hold
+    b = tmp_path / "b"
+    train.main([*base, "--timesteps", "64", "--out", str(b), "--init-model", str(ckpt),
+                "--config", str(ROOT / "agents" / "hyperparams" / "ppo_regression.yml")])
+    assert "no VecNormalize statistics" not in capsys.readouterr().err
+    cfg = json.loads((b / "config.json").read_text())
+    assert cfg["init_model"] == str(ckpt) and cfg["hyperparameters_from"] == "init_model"
+    assert cfg["init_vecnormalize"].endswith("ppo_vecnormalize_256_steps.pkl")
+    ppo_yml = cfg_a["ppo"]  # ppo.yml's, which the checkpoint was trained with
+    for k in ("n_steps", "batch_size", "gamma", "learning_rate", "clip_range", "ent_coef"):
+        assert cfg["ppo"][k] == ppo_yml[k], k
+    assert cfg["ppo"]["n_steps"] == 256 and cfg["ppo"]["gamma"] == 0.99  # not 64 and 0.9
+    assert cfg["policy"] == "MlpPolicy"
+    assert cfg["policy_kwargs"]["net_arch"] == {"pi": [64, 64], "vf": [64, 64]}
+    assert cfg["timesteps"] == 64 and cfg["timesteps_run"] == 256
+    n_a, n_b = count(a / "ckpt" / "ppo_vecnormalize_256_steps.pkl"), count(b / "vecnormalize.pkl")
     assert n_b > n_a  # the statistics went on from the first run's
-    pa = PPO.load(str(tmp_path / "a" / "model.zip"), device="cpu").policy.state_dict()
-    pb = PPO.load(str(tmp_path / "b" / "model.zip"), device="cpu").policy.state_dict()
+    pa = PPO.load(str(ckpt), device="cpu").policy.state_dict()
+    pb = PPO.load(str(b / "model.zip"), device="cpu").policy.state_dict()
     assert pa.keys() == pb.keys()
     assert any(not torch.equal(pa[k], pb[k]) for k in pa)  # it trained on
+
+    # a model without statistics beside it: a warning, fresh statistics
+    lone = tmp_path / "lone" / "model.zip"
+    lone.parent.mkdir()
+    shutil.copy(a / "model.zip", lone)
+    train.main([*base, "--timesteps", "64", "--out", str(tmp_path / "c"),
+                "--init-model", str(lone)])
+    err = capsys.readouterr().err
+    assert "warning: no VecNormalize statistics found for" in err
+    assert "training goes on with fresh statistics" in err
+    assert "init_vecnormalize" not in json.loads((tmp_path / "c" / "config.json").read_text())
+    # fresh: as many steps as the first run's from scratch, not b's carried-on count
+    assert count(tmp_path / "c" / "vecnormalize.pkl") == count(a / "vecnormalize.pkl") < n_b
+    pol = SB3Policy(lone)
+    assert pol.vecnormalize_path is None and pol.obs_rms is None
+    assert "the policy acts on unnormalised observations" in capsys.readouterr().err
+
     with pytest.raises(SystemExit, match="init-model"):
-        train.main([*base, "--timesteps", "64", "--out", str(tmp_path / "c"),
+        train.main([*base, "--timesteps", "64", "--out", str(tmp_path / "d"),
                     "--init-model", str(tmp_path / "missing.zip")])

@@ -27,7 +27,7 @@ def test_constant_run_reports_a_tilled_short_bin(capsys):
     assert 20.0 < res["firm_depth_mean_mm"] <= 216.0
     assert len(res["firm_depth_q10_q50_q90_mm"]) == 3
     # 20 columns, one pitch = 19 columns: a single pair, too few for a correlation
-    assert math.isnan(res["depth_corr_at_pitch"])
+    assert res["depth_corr_at_pitch"] is None  # NaN in Python, null in strict JSON
 
 
 def test_lag_correlation_against_known_rows():

@@ -24,7 +24,7 @@ def test_quick_scan_writes_a_consistent_report(tmp_path):
         assert p["beds"] == [0]
         # one bed: the mean is the bed's value, no SD
         assert p["depth_mm_stats"]["mean"] == p["depth_mm"][0]
-        assert math.isnan(p["depth_mm_stats"]["sd"])
+        assert p["depth_mm_stats"]["sd"] is None  # strict JSON: no SD of one value (null)
         # tilled deeper than half the 100 mm reach, never below the 200 mm floor plus a
         # particle diameter; the ruler stops on firm soil below the surface
         assert 50.0 < p["depth_mm"][0] <= 216.0 and 20.0 < p["firm_depth_mm"][0] <= 216.0

@@ -101,6 +101,10 @@ def test_comparisons(quick: tuple[dict[str, Any], Path]) -> None:
     assert till["firm_depth"]["field"] == pytest.approx(102.66)
     assert till["depth"]["field"] == pytest.approx(102.66)
     assert till["pitch"]["ours"] > 0 and till["pitch"]["field"] == pytest.approx(193.5)
+    # once the drives have settled the carriage advances V x 60 / N per crank turn: 1 %, as
+    # the crank lags its drive only while a bite loads it (the start-up bites, 160-190 mm,
+    # are left out)
+    assert till["pitch"]["ours"] == pytest.approx(0.45 * 60 / 140 * 1e3, rel=0.01)
     assert till["depth_stability"]["ours"] <= 1.0
     u = report["uniform_design"]
     assert len(u["runs"]) >= 1
