@@ -36,6 +36,11 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent / "agents" / "hyperparams" / "p
 ENV_ID = "ShovelSoil-v0"
 #: Training seeds are below this; evaluation uses agents.evaluate.EVAL_SEED0 and up.
 TRAIN_SEED_LIMIT = 10_000
+#: The training-time evaluations (EvalCallback: the learning curve and the best model) run
+#: on their own seeds, from this one up, apart from the held-out test seeds from
+#: agents.evaluate.EVAL_SEED0 (until session 14 they started at EVAL_SEED0 itself, so the
+#: best model was chosen partly on the first held-out seed).
+VALIDATION_SEED0 = 2_000_000
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
@@ -191,6 +196,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "n_envs": n_envs,
         "timesteps": timesteps,
         "seed": args.seed,
+        "validation_seed0": VALIDATION_SEED0,
         "normalize": normalize,
         "policy": policy,
         "policy_kwargs": pkw,
@@ -232,7 +238,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         vec_env_kwargs=vec_kw,
     )
     eval_env = make_vec_env(
-        f"shovel_env:{ENV_ID}", n_envs=1, seed=EVAL_SEED0, env_kwargs=env_kwargs
+        f"shovel_env:{ENV_ID}", n_envs=1, seed=VALIDATION_SEED0, env_kwargs=env_kwargs
     )
     fresh_statistics = False
     if normalize:

@@ -295,3 +295,13 @@ def test_train_refuses_bad_arguments_as_usage_errors(tmp_path: Path, capsys, arg
     assert exc.value.code == 2
     assert said in capsys.readouterr().err
     assert not (tmp_path / "o").exists()  # refused before any work
+
+
+def test_training_time_evaluations_use_their_own_seeds() -> None:
+    """The EvalCallback's seeds (learning curve, best model) lie apart from the held-out
+    test seeds and the training seeds: a thousand held-out episodes would not reach them."""
+    import train
+    from agents.evaluate import EVAL_SEED0
+
+    assert train.TRAIN_SEED_LIMIT <= EVAL_SEED0
+    assert train.VALIDATION_SEED0 >= EVAL_SEED0 + 1000
