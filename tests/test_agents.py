@@ -258,6 +258,7 @@ def test_train_continues_from_a_saved_model(tmp_path: Path, capsys) -> None:
     assert "no VecNormalize statistics" not in capsys.readouterr().err
     cfg = json.loads((b / "config.json").read_text())
     assert cfg["init_model"] == str(ckpt) and cfg["hyperparameters_from"] == "init_model"
+    assert cfg["validation_seed0"] == train.VALIDATION_SEED0  # recorded with the run
     assert cfg["init_vecnormalize"].endswith("ppo_vecnormalize_256_steps.pkl")
     ppo_yml = cfg_a["ppo"]  # ppo.yml's, which the checkpoint was trained with
     for k in ("n_steps", "batch_size", "gamma", "learning_rate", "clip_range", "ent_coef"):
