@@ -32,16 +32,25 @@ FASTMATH: bool = os.environ.get("SHOVEL_SOIL_FASTMATH", "1") != "0"
 PARALLEL: bool = os.environ.get("SHOVEL_SOIL_PARALLEL", "1") != "0"
 
 
+def hash_sources(src_dir: Path, prefix: str = "", exclude: frozenset[str] = frozenset()) -> str:
+    """SHA-256 (hex) of ``prefix`` and then of every ``*.py`` in ``src_dir`` (name and bytes,
+    in sorted order) whose name is not in ``exclude``: the key of the numba cache guard
+    below and of the bed templates (:func:`soil.bed.sources_hash`)."""
+    h = hashlib.sha256(prefix.encode())
+    for f in sorted(Path(src_dir).glob("*.py")):
+        if f.name in exclude:
+            continue
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def drop_stale_caches(src_dir: Path, cache_dir: Path, switches: str) -> bool:
     """Delete the numba cache files (``*.nbi``, ``*.nbc``) in ``cache_dir`` unless the stamp
     there matches the hash of every ``*.py`` in ``src_dir`` and ``switches``; then write the
     stamp (whole or not at all). Returns True if caches were dropped. A cache directory that
     cannot be written is left alone (numba then compiles in memory or elsewhere)."""
-    h = hashlib.sha256(switches.encode())
-    for f in sorted(src_dir.glob("*.py")):
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    key = h.hexdigest()
+    key = hash_sources(src_dir, switches)
     stamp = cache_dir / "soil_kernels.sha256"
     try:
         if stamp.read_text() == key:

@@ -253,13 +253,7 @@ def sources_hash(src_dir: Path = _jit._SRC) -> str:
     """SHA-256 (hex) of the ``*.py`` sources of the package in ``src_dir`` that deposition
     runs: the files of :mod:`soil._jit`'s numba cache guard (every ``*.py`` there, name and
     bytes, in sorted order) less NOT_DEPOSITION_SOURCES."""
-    h = hashlib.sha256()
-    for f in sorted(Path(src_dir).glob("*.py")):
-        if f.name in NOT_DEPOSITION_SOURCES:
-            continue
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
+    return _jit.hash_sources(src_dir, exclude=frozenset(NOT_DEPOSITION_SOURCES))
 
 
 #: :func:`sources_hash` of the code this process imported (read at import, as numba
