@@ -46,7 +46,9 @@ Run time. Measured on the project's 2-core machine with the default soil: the fu
 (3 seeds; 1 + 4 turns per load episode; 3.5 m bins; 2 field points, 8 Table 6 runs and the
 whole-bin tillage check at 3 seeds each; 40 dense runs at one seed each: 73 episodes) took
 56 s of wall time with ``--jobs 2`` (session 5; 309 s before the session-3 speed work), and
-``--seeds 10`` (150 episodes) 119-134 s; ``--quick`` takes 10-15 s. The report records
+``--seeds 10`` (150 episodes) 106-134 s (sessions 5-13; 392 s in session 14 on an AMD
+host about 1.8 times slower per core, beside other work); ``--quick`` takes 10-25 s. The
+report records
 ``meta.wall_time_s`` and ``meta.wall_per_simulated_s``.
 ``--jobs N`` runs the episodes in N worker processes first (same report).
 """
