@@ -122,11 +122,10 @@ def run(forward_mps: float = 0.45, shaft_rpm: float = 140.0, seed: int = 0,
 def params_changed(params: Any) -> dict[str, Any]:
     """The fields of the soil set ``params`` (a :class:`soil.SoilParams`) that differ from
     the named set it was made from (``params.name``), as ``{field: value}``; empty for a
-    named set unchanged."""
-    import soil
+    named set unchanged (:func:`soil.params.params_changed`)."""
+    from soil.params import params_changed as changed
 
-    base = soil.get_params(params.name).to_dict()
-    return {k: v for k, v in params.to_dict().items() if base.get(k) != v}
+    return changed(params)
 
 
 def main(argv: list[str] | None = None) -> int:

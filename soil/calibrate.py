@@ -68,7 +68,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .bed import Bed, build_bed
-from .params import SoilParams, get_params, is_real, param_set_names
+from .params import SoilParams, get_params, is_real, param_set_names, params_changed
 from .sim import SoilSim
 from .tools import Tool
 
@@ -233,17 +233,6 @@ def _samples(once: Callable[..., dict], params: SoilParams, stresses: Sequence[f
 def _mean(groups: list[list[dict]], key: str) -> list[float]:
     """Per stress, the mean of ``key`` over the samples."""
     return [float(np.mean([v[key] for v in vals])) for vals in groups]
-
-
-def params_changed(params: SoilParams) -> dict:
-    """The fields of ``params`` that differ from the named set it was made from
-    (``params.name``), as ``{field: value}``: empty for a named set unchanged, every
-    field where ``params.name`` is not a named set."""
-    new = params.to_dict()
-    if params.name not in param_set_names():
-        return new
-    base = get_params(params.name).to_dict()
-    return {k: v for k, v in new.items() if base.get(k) != v}
 
 
 def direct_shear(params: SoilParams, seeds: Sequence[int] = (0,),

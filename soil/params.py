@@ -298,3 +298,14 @@ def get_params(name: str = "sandy_clay_loam", **overrides) -> SoilParams:
 def param_set_names() -> list[str]:
     """Names accepted by :func:`get_params`."""
     return sorted(_SETS)
+
+
+def params_changed(params: SoilParams) -> dict:
+    """The fields of ``params`` that differ from the named set it was made from
+    (``params.name``), as ``{field: value}``: empty for a named set unchanged, every
+    field where ``params.name`` is not a named set."""
+    new = params.to_dict()
+    if params.name not in _SETS:
+        return new
+    base = get_params(params.name).to_dict()
+    return {k: v for k, v in new.items() if base.get(k) != v}
