@@ -17,8 +17,9 @@ resolved configuration: ``timesteps`` as asked, ``timesteps_run`` as run, PPO ro
 to whole rollouts; with ``--init-model`` the loaded model's ``ppo``, ``policy`` and
 ``policy_kwargs``), ``eval.json`` (the comparison), checkpoints (``ckpt/ppo_<N>_steps.zip``
 with ``ckpt/ppo_vecnormalize_<N>_steps.pkl``), the best model of the ``EvalCallback``
-(held-out seeds; ``best/best_model.zip`` with ``best/vecnormalize.pkl``, the statistics it
-was evaluated with) and TensorBoard logs (``tb/``).
+(on its own validation seeds from ``VALIDATION_SEED0``, apart from the held-out ones;
+``best/best_model.zip`` with ``best/vecnormalize.pkl``, the statistics it was evaluated
+with) and TensorBoard logs (``tb/``).
 
 Each environment's soil runs one numba thread (``ShovelSoilEnv`` asks ``soil.SoilSim`` for
 ``threads=1``): on a 2-core machine the parallel environments already use both cores.
