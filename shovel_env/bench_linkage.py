@@ -5,7 +5,11 @@
 Prints the median over repeats of the wall time of one 1 ms multibody step (four 0.25 ms
 pymunk substeps, power balance, gauge moment, loop-closure projection) with a soil-like
 distributed load of 10 point loads held on the knife, and the ratio against a bare
-``pymunk.Space.step`` of the same bodies in the same process.
+``pymunk.Space.step`` of the same bodies in the same process. Also, interleaved with it
+in the same process: the same step through pymunk's public properties
+(``Linkage.use_chipmunk_lib = False``, the reference the default's chipmunk calls are
+tested against), and the env's whole per-step linkage call (``rod_body_frame``,
+``set_body_loads``, ``step``) both ways.
 """
 
 from __future__ import annotations
@@ -37,9 +41,25 @@ def run(repeats: int = 5, n_steps: int = 4000) -> dict:
     mids = 0.5 * (pts[1:] + pts[:-1])
     k = len(mids)
     link.set_distributed_load("soil", mids, np.tile([-30.0, 40.0], (k, 1)), np.zeros(k))
-    step = [_time(lambda: link.step(1e-3), n_steps) for _ in range(repeats)]
-    bare = [_time(lambda: link.space.step(2.5e-4), 4 * n_steps) for _ in range(repeats)]
+    local = link._world_to_rod(mids)
+    forces, moments = np.tile([-30.0, 40.0], (k, 1)), np.zeros(k)
+
+    def coupled() -> None:
+        link.rod_body_frame()
+        link.set_body_loads("soil", local, forces, moments)
+        link.step(1e-3)
+
+    step, public, cpl, cpl_public, bare = [], [], [], [], []
+    for _ in range(repeats):
+        for lib, out, fn in ((True, step, lambda: link.step(1e-3)),
+                             (False, public, lambda: link.step(1e-3)),
+                             (True, cpl, coupled), (False, cpl_public, coupled)):
+            link.use_chipmunk_lib = lib
+            out.append(_time(fn, n_steps))
+        bare.append(_time(lambda: link.space.step(2.5e-4), 4 * n_steps))
+    link.use_chipmunk_lib = True
     med = statistics.median(step)
+    med_pub = statistics.median(public)
     return {
         "machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
         "repeats": repeats,
@@ -48,6 +68,10 @@ def run(repeats: int = 5, n_steps: int = 4000) -> dict:
         "wall_s_per_sim_s": med / 1e-3,
         "bare_pymunk_substep_us": statistics.median(bare) * 1e6,
         "ratio_step_to_4_bare_substeps": med / (4 * statistics.median(bare)),
+        "step_1ms_public_api_us": med_pub * 1e6,
+        "ratio_public_api_to_default": med_pub / med,
+        "coupled_call_us": statistics.median(cpl) * 1e6,
+        "coupled_call_public_api_us": statistics.median(cpl_public) * 1e6,
     }
 
 

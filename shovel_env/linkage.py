@@ -42,9 +42,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pymunk
+
+try:  # chipmunk's C functions behind pymunk's properties (see _LIB_OPS)
+    from pymunk._chipmunk import lib as _chipmunk_lib
+except ImportError:  # pragma: no cover - another pymunk layout: the public API is used
+    _chipmunk_lib = None
 
 from shovel_env import geometry
 from shovel_env._io import is_real
@@ -107,6 +113,92 @@ def _combine(parts: list[MassProps]) -> MassProps:
 
 
 @dataclass(frozen=True)
+class _Ops:
+    """The pymunk reads and writes of :meth:`Linkage.step`, on handles from ``handle``.
+
+    Two sets give the same floats: ``_PUBLIC_OPS`` goes through pymunk's properties (each
+    vector read builds a ``Vec2d``, about 1.3 us), ``_LIB_OPS`` calls the chipmunk functions
+    those properties wrap, on the bodies' C handles (0.2-0.4 us). ``Space.step`` adds only
+    bookkeeping for objects added or removed during a step, which the linkage never does.
+    ``tests/test_linkage.py`` checks that both give bit-identical trajectories.
+    """
+
+    handle: Any  # pymunk object -> the handle the functions below take
+    space_handle: Any
+    constraint_handle: Any
+    velocity: Any  # (body) -> .x, .y
+    angular_velocity: Any
+    angle: Any
+    position: Any
+    rotation: Any
+    local_to_world: Any  # (body, (x, y)) -> .x, .y
+    velocity_at_local_point: Any
+    set_force: Any  # (body, (fx, fy))
+    set_torque: Any
+    set_angle: Any
+    set_position: Any
+    space_step: Any  # (space, dt)
+    impulse: Any  # (constraint) -> float
+
+
+_PUBLIC_OPS = _Ops(
+    handle=lambda o: o,
+    space_handle=lambda o: o,
+    constraint_handle=lambda o: o,
+    velocity=lambda b: b.velocity,
+    angular_velocity=lambda b: b.angular_velocity,
+    angle=lambda b: b.angle,
+    position=lambda b: b.position,
+    rotation=lambda b: b.rotation_vector,
+    local_to_world=lambda b, p: b.local_to_world(p),
+    velocity_at_local_point=lambda b, p: b.velocity_at_local_point(p),
+    set_force=lambda b, f: setattr(b, "force", f),
+    set_torque=lambda b, t: setattr(b, "torque", t),
+    set_angle=lambda b, a: setattr(b, "angle", a),
+    set_position=lambda b, p: setattr(b, "position", p),
+    space_step=lambda s, dt: s.step(dt),
+    impulse=lambda c: c.impulse,
+)
+
+
+def _lib_ops() -> _Ops | None:
+    """The chipmunk-level ops, or None where this pymunk does not expose them."""
+    lib = _chipmunk_lib
+    names = ("cpBodyGetVelocity", "cpBodyGetAngularVelocity", "cpBodyGetAngle",
+             "cpBodyGetPosition", "cpBodyGetRotation", "cpBodyLocalToWorld",
+             "cpBodyGetVelocityAtLocalPoint", "cpBodySetForce", "cpBodySetTorque",
+             "cpBodySetAngle", "cpBodySetPosition", "cpSpaceStep", "cpConstraintGetImpulse")
+    probe = pymunk.Body(1.0, 1.0)
+    if lib is None or not all(hasattr(lib, n) for n in names) or not hasattr(probe, "_body"):
+        return None
+    if not (hasattr(pymunk.Space(), "_space")
+            and hasattr(pymunk.SimpleMotor(probe, pymunk.Body(1.0, 1.0), 0.0), "_constraint")):
+        return None
+    return _Ops(
+        handle=lambda o: o._body,
+        space_handle=lambda o: o._space,
+        constraint_handle=lambda o: o._constraint,
+        velocity=lib.cpBodyGetVelocity,
+        angular_velocity=lib.cpBodyGetAngularVelocity,
+        angle=lib.cpBodyGetAngle,
+        position=lib.cpBodyGetPosition,
+        rotation=lib.cpBodyGetRotation,
+        local_to_world=lib.cpBodyLocalToWorld,
+        velocity_at_local_point=lib.cpBodyGetVelocityAtLocalPoint,
+        set_force=lib.cpBodySetForce,
+        set_torque=lib.cpBodySetTorque,
+        set_angle=lib.cpBodySetAngle,
+        set_position=lib.cpBodySetPosition,
+        space_step=lib.cpSpaceStep,
+        impulse=lib.cpConstraintGetImpulse,
+    )
+
+
+#: The ops :meth:`Linkage.step` uses: chipmunk's own functions where available.
+_LIB_OPS = _lib_ops()
+
+
+@dataclass(slots=True)
 class _Resultant:
     """Loads fixed in a body, held constant in the world frame, reduced to a point O.
 
@@ -167,6 +259,9 @@ class Linkage:
     """
 
     POINT_NAMES = ("A", "B", "C", "D", "E", "tip", "gauge")
+    #: Step through chipmunk's C functions (``_LIB_OPS``) rather than pymunk's properties
+    #: where this pymunk exposes them; False forces the public API (same results).
+    use_chipmunk_lib: bool = True
 
     def __init__(
         self,
@@ -453,7 +548,10 @@ class Linkage:
               moments: np.ndarray) -> None:
         """Hold a validated load under ``name`` and update the resultants."""
         cached = self._reductions.get(name)
-        if cached is None or not np.array_equal(cached[0], local):
+        # (the points' bytes: a tenth of np.array_equal's time in the coupling's inner loop;
+        # -0.0 against 0.0 only rebuilds the same matrix)
+        if (cached is None or cached[0].shape != local.shape
+                or cached[0].tobytes() != local.tobytes()):
             if not np.isfinite(local).all():
                 raise ValueError(f"load {name!r} contains NaN or inf")
             cached = (local.copy(), self._reduction(local))
@@ -480,18 +578,20 @@ class Linkage:
         return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
 
     # ------------------------------------------------------------------ stepping
-    def _energy(self) -> tuple[float, float]:
+    def _energy(self, ops: _Ops = _PUBLIC_OPS) -> tuple[float, float]:
         """(kinetic energy in the carriage frame, potential energy), J."""
-        vcx = self.carriage.velocity[0]
+        vcx = ops.velocity(ops.handle(self.carriage)).x
         ke = 0.0
         pe = 0.0
-        for b, m, i, (cx, cy) in self._mass_cache:
-            vx, vy = b.velocity
-            ke += 0.5 * (m * ((vx - vcx) ** 2 + vy**2) + i * b.angular_velocity**2)
-            pe += m * GRAVITY_MPS2 * b.local_to_world((cx, cy))[1]
+        for b, m, i, cg in self._mass_cache:
+            hb = ops.handle(b)
+            v = ops.velocity(hb)
+            vx, vy = v.x, v.y
+            ke += 0.5 * (m * ((vx - vcx) ** 2 + vy**2) + i * ops.angular_velocity(hb) ** 2)
+            pe += m * GRAVITY_MPS2 * ops.local_to_world(hb, cg).y
         return ke, pe
 
-    def _project(self) -> None:
+    def _project(self, ops: _Ops = _PUBLIC_OPS) -> None:
         """Put the rod and rocker back on the exact loop-closure pose for the crank's angle.
 
         Post-stabilisation of the position drift that pymunk's velocity-level joints leave
@@ -500,15 +600,19 @@ class Linkage:
         Velocities are left as the solver made them. Called after the energies for the
         power balance are read, so the projection does not enter the torque's sign.
         """
-        a = self.carriage.position
-        th1 = self.crank.angle - self.carriage.angle
+        car, crank = ops.handle(self.carriage), ops.handle(self.crank)
+        rod, rocker = ops.handle(self.rod), ops.handle(self.rocker)
+        a = ops.position(car)
+        ax, ay = a.x, a.y
+        th1 = ops.angle(crank) - ops.angle(car)
         bx, by, th2, th3 = geometry.solve_scalar(self.fourbar, th1)
         # pymunk turns a body about its centre of gravity: set each angle before its position.
-        self.crank.position = a
-        self.rod.angle = th2 + 2.0 * math.pi * round((self.rod.angle - th2) / (2.0 * math.pi))
-        self.rod.position = (a[0] + bx, a[1] + by)
-        self.rocker.angle = th3 + 2.0 * math.pi * round((self.rocker.angle - th3) / (2.0 * math.pi))
-        self.rocker.position = (a[0] + self._d_local[0], a[1] + self._d_local[1])
+        two_pi = 2.0 * math.pi
+        ops.set_position(crank, (ax, ay))
+        ops.set_angle(rod, th2 + two_pi * round((ops.angle(rod) - th2) / two_pi))
+        ops.set_position(rod, (ax + bx, ay + by))
+        ops.set_angle(rocker, th3 + two_pi * round((ops.angle(rocker) - th3) / two_pi))
+        ops.set_position(rocker, (ax + self._d_local[0], ay + self._d_local[1]))
 
     def _set_joint_bias(self, h: float) -> None:
         """Joint drift correction: about ``JOINT_CORRECTION`` of the error per substep h."""
@@ -563,47 +667,56 @@ class Linkage:
         n = max(1, math.ceil(dt / self.max_substep_s - 1e-9))
         h = dt / n
         self._set_joint_bias(h)
-        rod = self.rod
-        space = self.space
-        motor = self.motor
+        ops = _LIB_OPS if (self.use_chipmunk_lib and _LIB_OPS is not None) else _PUBLIC_OPS
+        rod = ops.handle(self.rod)
+        crank = ops.handle(self.crank)
+        car = ops.handle(self.carriage)
+        space = ops.space_handle(self.space)
+        motor = ops.constraint_handle(self.motor)
         res = self._res_rod
         dm = self.distal_mass
-        ke0, pe0 = self._energy()
-        ang0 = rod.angle
-        crank0 = self.crank.angle
-        w_rod0 = rod.angular_velocity
-        cog0 = rod.local_to_world(rod.center_of_gravity)
-        vd0 = rod.velocity_at_local_point(dm.com_m)
-        xc0 = self.carriage.position[0]
+        rod_cg = self._mass_cache[1][3]
+        ke0, pe0 = self._energy(ops)
+        ang0 = ops.angle(rod)
+        crank0 = ops.angle(crank)
+        w_rod0 = ops.angular_velocity(rod)
+        cog0 = ops.local_to_world(rod, rod_cg)
+        cog0x, cog0y = cog0.x, cog0.y
+        v = ops.velocity_at_local_point(rod, dm.com_m)
+        vd0x, vd0y = v.x, v.y
+        xc0 = ops.position(car).x
         impulse = 0.0
         force = (res.fx, res.fy)
+        set_force, set_torque, rotation = ops.set_force, ops.set_torque, ops.rotation
+        space_step, get_impulse = ops.space_step, ops.impulse
         for _ in range(n):
             # The held loads as one force at the centre of gravity and one couple.
-            c, s = rod.rotation_vector
-            rod.force = force
-            rod.torque = res.couple(c, s)
-            space.step(h)
-            impulse += motor.impulse
-        ke1, pe1 = self._energy()
-        self._project()
-        dxc = self.carriage.position[0] - xc0
-        cog1 = rod.local_to_world(rod.center_of_gravity)
+            r = rotation(rod)
+            set_force(rod, force)
+            set_torque(rod, res.couple(r.x, r.y))
+            space_step(space, h)
+            impulse += get_impulse(motor)
+        ke1, pe1 = self._energy(ops)
+        self._project(ops)
+        dxc = ops.position(car).x - xc0
+        cog1 = ops.local_to_world(rod, rod_cg)
+        ang1 = ops.angle(rod)
         # Work of the loads in the carriage frame: the force on the centre of gravity's
         # relative displacement plus the couple integrated over the rotation (exact for
         # loads held constant in the world frame).
-        work = res.fx * (cog1[0] - cog0[0] - dxc) + res.fy * (cog1[1] - cog0[1])
-        work += res.couple_work(ang0, rod.angle)
-        dcrank = self.crank.angle - crank0
+        work = res.fx * (cog1.x - cog0x - dxc) + res.fy * (cog1.y - cog0y)
+        work += res.couple_work(ang0, ang1)
+        dcrank = ops.angle(crank) - crank0
         if abs(dcrank) > 1e-9:
             balance = (ke1 - ke0 + pe1 - pe0 - work) / dcrank
         else:
             balance = self._quasi_static_torque()
         self.shaft_torque_Nm = math.copysign(impulse / dt, balance)
         # Bending moment at the gauge: Newton-Euler of the part beyond it, step means.
-        alpha = (rod.angular_velocity - w_rod0) / dt
-        vd1 = rod.velocity_at_local_point(dm.com_m)
-        ax, ay = (vd1[0] - vd0[0]) / dt, (vd1[1] - vd0[1]) / dt
-        mid = 0.5 * (rod.angle + ang0)
+        alpha = (ops.angular_velocity(rod) - w_rod0) / dt
+        v = ops.velocity_at_local_point(rod, dm.com_m)
+        ax, ay = (v.x - vd0x) / dt, (v.y - vd0y) / dt
+        mid = 0.5 * (ang1 + ang0)
         c, s = math.cos(mid), math.sin(mid)
         rd = self._res_distal
         # Arm from the distal centre of mass to the gauge point, mid-step orientation.
@@ -685,11 +798,13 @@ class Linkage:
 
         The knife and bar polylines of ``tool_polylines_local`` are fixed in this frame.
         """
-        rod = self.rod
-        v = rod.velocity_at_local_point((0.0, 0.0))
+        ops = _LIB_OPS if (self.use_chipmunk_lib and _LIB_OPS is not None) else _PUBLIC_OPS
+        rod = ops.handle(self.rod)
+        v = ops.velocity_at_local_point(rod, (0.0, 0.0))
+        p = ops.position(rod)
         return (
-            np.array([rod.position[0], rod.position[1], rod.angle]),
-            np.array([v[0], v[1], rod.angular_velocity]),
+            np.array([p.x, p.y, ops.angle(rod)]),
+            np.array([v.x, v.y, ops.angular_velocity(rod)]),
         )
 
     def tool_polylines_local(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:

@@ -593,7 +593,10 @@ class SoilSim:
             if a.shape != (nt, 3):
                 raise ValueError(f"{name} has shape {a.shape}, must be ({nt}, 3)")
             q[:, col : col + 3] = a
-        if not np.isfinite(q).all():  # one check for both (it sits in the env's inner loop)
+        # One check for both, through a sum (a third of np.isfinite's time; it sits in the
+        # env's inner loop): a NaN or inf makes it non-finite, and only then, or on an
+        # overflow of finite values, are the arrays searched.
+        if not math.isfinite(float(q.sum())):
             for name, col in (("poses", 0), ("velocities", 3)):
                 a = q[:, col : col + 3]
                 if not np.isfinite(a).all():

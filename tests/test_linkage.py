@@ -282,3 +282,39 @@ def test_transmission_angle_range_against_the_solved_linkage(crank_m: float) -> 
         assert 42.0 < lo and hi < 109.0
     if crank_m == 0.185:
         assert lo < 26.0
+
+
+def test_chipmunk_calls_match_the_public_api_bit_for_bit() -> None:
+    """``Linkage.step`` reads and writes the bodies through chipmunk's C functions; the
+    same steps through pymunk's public properties give the same floats, bit for bit,
+    including a held load, a speed change and a pickled copy that steps on."""
+    import pickle
+
+    from shovel_env import linkage as lk
+
+    assert lk._LIB_OPS is not None, "this pymunk exposes chipmunk's functions"
+
+    def run(use_lib: bool) -> list[tuple[float, ...]]:
+        link = Linkage(crank_length_mm=185, shovel_length_mm=230, shovel_shape="pointed_curved")
+        link.use_chipmunk_lib = use_lib
+        link.set_speeds(0.3, 120.0)
+        link.start_at_speed()
+        out = []
+        for k in range(400):
+            if k == 150:
+                link.set_speeds(0.45, 165.0)
+            if k == 250:
+                link = pickle.loads(pickle.dumps(link))
+            local = np.array([[0.6, -0.02], [0.65, -0.05]])
+            link.set_body_loads("soil", local, np.array([[-200.0, 300.0 + k], [-50.0, 80.0]]),
+                                np.array([1.5, -0.5]))
+            pose, vel = link.rod_body_frame()
+            link.step(1e-3)
+            out.append((link.shaft_torque_Nm, link.bending_moment_Nm, *pose, *vel,
+                        *link.positions()["tip"]))
+        return out
+
+    fast, public = run(True), run(False)
+    # Exact: the two paths call the same chipmunk functions on the same numbers.
+    assert fast == public
+    assert all(math.isfinite(v) for row in fast for v in row)
