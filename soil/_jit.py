@@ -4,8 +4,11 @@ Switches, read once at import time (numba freezes globals at compile time):
 
 ``SHOVEL_SOIL_FASTMATH``
     ``1`` (default) compiles with the flag set ``{"reassoc", "contract", "arcp", "nsz"}``.
-    It deliberately leaves out ``nnan`` and ``ninf`` so that the blow-up checks
-    (``np.isfinite``) in the kernels are kept. ``0`` compiles with strict IEEE semantics.
+    It deliberately leaves out ``nnan`` and ``ninf`` so that the blow-up checks in the
+    kernels are kept; they use :func:`is_finite`, because ``np.isfinite`` of a value
+    computed in the same kernel compiles to a constant True under this set (measured,
+    session 15: the half kick's velocity checks never fired). ``0`` compiles with strict
+    IEEE semantics.
 ``SHOVEL_SOIL_PARALLEL``
     ``1`` (default) lets the force kernels split their loops into chunks run by
     ``numba.prange`` when more than one chunk is requested; ``0`` turns ``prange`` into
@@ -23,6 +26,7 @@ sources or the switches above differ from those the caches were built with.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from pathlib import Path
 
@@ -110,6 +114,18 @@ njit_parallel = numba.njit(
 )
 
 prange = numba.prange if PARALLEL else range
+
+
+@njit_always_inline
+def is_finite(x: float) -> bool:
+    """True unless ``x`` is NaN or +-inf, also under the fast-math flags above.
+
+    numba lowers ``np.isfinite(x)`` through ``x - x``, which the reassociating flags may
+    fold to 0 for a value computed in the same function, so the check becomes True for
+    NaN and inf. An ordered comparison with inf is not folded without ``nnan``/``ninf``
+    (tests/test_soil_jit.py checks both builds).
+    """
+    return abs(x) < math.inf
 
 
 def set_threads(n: int | None) -> int:

@@ -65,7 +65,7 @@ import time
 
 import numpy as np
 
-from ._jit import njit_serial
+from ._jit import is_finite, njit_serial
 from .params import SoilParams, is_real
 from .tools import Tool
 
@@ -756,9 +756,9 @@ def substeps(X, V, W, F, T, XR, R, M, alive, nbr, ncnt, hist, bij, bp, bf, bst, 
                     tt -= ld * abs(tt) * np.sign(W[i, c])
                 V[i, c] += 0.5 * dt * f * im
                 W[i, c] += 0.5 * dt * tt * ii
-            if not (np.isfinite(X[i, 0]) and np.isfinite(X[i, 1]) and np.isfinite(X[i, 2])
-                    and np.isfinite(V[i, 0]) and np.isfinite(V[i, 1])
-                    and np.isfinite(V[i, 2])):
+            if not (is_finite(X[i, 0]) and is_finite(X[i, 1]) and is_finite(X[i, 2])
+                    and is_finite(V[i, 0]) and is_finite(V[i, 1])
+                    and is_finite(V[i, 2])):
                 cnt[_C_NAN] += 1
                 return False
     return True

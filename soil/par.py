@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import njit_parallel, njit_serial, prange
+from ._jit import is_finite, njit_parallel, njit_serial, prange
 from .layout import (
     C_ERR,
     C_NACT_BOND,
@@ -182,7 +182,8 @@ def _sum_walls_kick(P, wall_h, act_p, nact, prm, dt, ldamp, buf, nch):
         P[i, VX] += 0.5 * dt * fx * P[i, IM]
         P[i, VY] += 0.5 * dt * fy * P[i, IM]
         P[i, W] += 0.5 * dt * tq * P[i, II]
-        if not (np.isfinite(P[i, X]) and np.isfinite(P[i, Y]) and np.isfinite(P[i, VX])):
+        if not (is_finite(P[i, X]) and is_finite(P[i, Y]) and is_finite(P[i, VX])
+                and is_finite(P[i, VY]) and is_finite(P[i, W])):
             nbad += 1
     return nbad
 

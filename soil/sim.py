@@ -37,8 +37,9 @@ RESEARCH_FRACTION = 0.25
 #: are retired for good (m), with sleeping on (soil.step, "Sleeping"). The env widens it
 #: where its knife reaches farther (shovel_env.coupling.DemBackend).
 RETIRE_MARGIN_M = 1.0
-#: Height of the neighbour grid above the soil surface (m); higher particles are clamped
-#: into the top cells (correct, only slower).
+#: Height of the neighbour grid above the soil surface (m). Higher particles are clamped
+#: into the top row of cells: correct while few, but a crowd there (a column of soil
+#: stacked above it) overfills a cell neighbourhood and raises RuntimeError.
 GRID_HEADROOM_M = 1.0
 #: The pair table (soil.pairs) grows by this many slots per row and reverse index once one
 #: comes within PAIR_SLOTS_HEADROOM of its capacity.
@@ -200,7 +201,11 @@ class SoilSim:
         variation: standard deviation of ln(scale) of the smooth random field that scales
             bond stiffness and strength along the bin (-), 0 (default) turns it off.
         rng: numpy Generator or int seed for the variation field (required if variation > 0).
-        sleep: let particles far from the tools sleep (see soil.step).
+        sleep: let particles far from the tools sleep (see soil.step). A bed whose
+            velocities and spins are all zero (a settled template) then starts asleep and
+            only the tools wake it: particles placed at rest in mid-air with
+            ``Bed.from_particles`` stay there. Pass ``sleep=False``, or give them a
+            velocity, for soil that should move under gravity alone.
         walls: which bin walls act: any of ``"floor", "left", "right"``.
         threads: numba thread count to set (None keeps the current one). With
             ``threads > 1`` (and ``SHOVEL_SOIL_PARALLEL`` on) :meth:`advance` runs the
@@ -337,6 +342,11 @@ class SoilSim:
             self._seg_owner[idx, 0] = t
             self._seg_owner[idx, 1] = np.arange(len(idx))
         self._nseg_max = max((len(o) for o in owners), default=0)
+        # Per tool: its segment rows, its polyline's farthest point from its origin (m), and
+        # the end pose of the last advance (for _forget_jumped_contacts).
+        self._tool_rows = [np.asarray(o, dtype=np.int64) for o in owners]
+        self._tool_reach_m = [float(np.max(np.hypot(*t.points_local_m.T))) for t in self.tools]
+        self._tool_end: list[list[float]] | None = None
         ns = seg.shape[0]
         self.tool_q = np.zeros((len(self.tools), 6))
         self.segw = np.zeros((ns, L.NSW))
@@ -551,7 +561,8 @@ class SoilSim:
             raise RuntimeError("pair list capacity exceeded (particles piled far too densely)")
         if err == L.ERR_NONFINITE:
             raise RuntimeError(
-                f"non-finite particle state at t = {self.time_s:.6g} s: the DEM blew up "
+                f"non-finite particle state in the interval ending at t = {self.time_s:.6g} s: "
+                "the DEM blew up "
                 "(time step too large for the loads?)"
             )
         if err == L.ERR_CELL_CROWDED:
@@ -565,9 +576,11 @@ class SoilSim:
     ) -> Loads:
         """Advance the soil by ``duration_s`` with the tools moving rigidly.
 
-        Runs ``n = ceil(duration_s / dt_s)`` substeps of ``duration_s / n`` (never above
-        ``dt_s``) in one numba call, so the simulated time advances by exactly
-        ``duration_s``.
+        Runs ``n = ceil(duration_s / dt_s)`` substeps of ``duration_s / n`` (above
+        ``dt_s`` by at most a relative 1e-9, the tolerance of the ceiling) in one numba
+        call, so the simulated time advances by exactly ``duration_s``. After an error
+        (RuntimeError) the state is not usable: :meth:`reset` or :meth:`restore_state`
+        first.
 
         Args:
             duration_s: interval (s), > 0.
@@ -583,6 +596,13 @@ class SoilSim:
             raise ValueError(f"duration_s={duration_s!r} must be a finite number > 0")
         if duration_s <= 0:
             raise ValueError(f"duration_s={duration_s!r} must be > 0")
+        if self.cnt[L.C_ERR]:
+            raise RuntimeError(
+                "the simulation stopped on an error in an earlier advance; call reset() or "
+                "restore_state() before advancing again"
+            )
+        # (a float32 would give the kernel a second signature and time_s float32 round-off)
+        duration_s = float(duration_s)
         q = np.zeros((nt, 6))
         for name, arr, col in (("poses", poses, 0), ("velocities", velocities, 3)):
             if nt == 0:
@@ -601,6 +621,8 @@ class SoilSim:
                 a = q[:, col : col + 3]
                 if not np.isfinite(a).all():
                     raise ValueError(f"{name}={a.tolist()} must be finite (no NaN or inf)")
+        if nt and self._tool_end is not None:
+            self._forget_jumped_contacts(q)
         nsub = max(1, math.ceil(duration_s / self.dt_s - 1e-9))
         dt = duration_s / nsub
         self.tool_q[:] = q
@@ -626,9 +648,27 @@ class SoilSim:
             err = advance_kernel(*args)
         self.time_s += duration_s
         if err:
+            self._tool_end = None
             self._check_error()
+        self._tool_end = (q[:, :3] + q[:, 3:] * duration_s).tolist() if nt else None
         self._grow_pairs_if_needed()
         return self._loads(q, duration_s, nsub)
+
+    def _forget_jumped_contacts(self, q: np.ndarray) -> None:
+        """Clear the tool-contact springs of every tool whose start pose ``q[t, :3]`` lies
+        away from where the last advance left it: by more than half the Verlet skin at any
+        point of its polyline (bounded by |dx| + |dy| + reach |dtheta|). The kernel only
+        visits, and so only releases, the particles near a segment's current position; a
+        contact left behind by a jump would otherwise keep its tangential and rolling
+        springs and reuse them on its next contact. The env's poses follow on within
+        micrometres, far below this."""
+        lim = 0.5 * float(self.prm[L.P_SKIN])
+        for t, (x, y, th) in enumerate(q[:, :3].tolist()):
+            ex, ey, eth = self._tool_end[t]
+            if abs(x - ex) + abs(y - ey) + self._tool_reach_m[t] * abs(th - eth) > lim:
+                rows = self._tool_rows[t]
+                self.th_t[rows] = 0.0
+                self.th_r[rows] = 0.0
 
     def _grow_pairs_if_needed(self) -> None:
         """Give the pair table PAIR_SLOTS_GROWTH more slots per row and reverse index once a
@@ -697,6 +737,7 @@ class SoilSim:
             flat_pairs(self.n, state["pair_ij"], state["pair_h"], state["nbr"], ij, h)
             self._load_pairs(ij, h, "while restoring a state")
         self.time_s = float(state["time_s"])
+        self._tool_end = None  # the next poses start afresh
 
     def reset(self, variation: float | None = None,
               rng: np.random.Generator | int | None = None) -> None:

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit_always_inline, njit_serial, njit_strict
+from ._jit import is_finite, njit_always_inline, njit_serial, njit_strict
 from .grid import bin_particles
 from .laws import hertz_mindlin
 from .layout import (
@@ -785,7 +785,8 @@ def kick(P, act_p, nact, dt, local_damping):
         P[i, VX] += 0.5 * dt * fx * P[i, IM]
         P[i, VY] += 0.5 * dt * fy * P[i, IM]
         P[i, W] += 0.5 * dt * tq * P[i, II]
-        if not (np.isfinite(P[i, X]) and np.isfinite(P[i, Y]) and np.isfinite(P[i, VX])):
+        if not (is_finite(P[i, X]) and is_finite(P[i, Y]) and is_finite(P[i, VX])
+                and is_finite(P[i, VY]) and is_finite(P[i, W])):
             ok = False
     return ok
 

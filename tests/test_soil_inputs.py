@@ -207,3 +207,39 @@ def test_stiffer_bonds_need_a_smaller_step():
     fixed = soil.SoilSim(bed, dt_s=sim.dt_max_s, side=side)
     with pytest.raises(ValueError, match="dt_s"):
         fixed._apply_scale(np.full(bed.n_bonds, 4.0))  # what a stiff variation field does
+
+
+def test_float32_duration_keeps_one_kernel_signature_and_a_float_clock(small_bed):
+    """A numpy float32 interval is taken as a float: no second compiled signature of the
+    kernel (a 20 s compile) and no float32 round-off in ``time_s``."""
+    from soil.step import advance_kernel
+
+    sim = soil.SoilSim(small_bed)
+    sim.advance(1e-3)
+    before = len(advance_kernel.signatures)
+    for _ in range(3):
+        sim.advance(np.float32(2e-3))
+    assert len(advance_kernel.signatures) == before
+    assert type(sim.time_s) is float
+    # 1e-12 s: float64 sums of four intervals, against float32's ~1e-10 relative error
+    assert sim.time_s == pytest.approx(1e-3 + 3 * float(np.float32(2e-3)), abs=1e-12)
+
+
+def test_a_blown_up_state_is_refused_until_reset():
+    """A non-finite spin on a particle in free flight (no contact passes it on to a position)
+    stops the run with RuntimeError, as the kick checks the spin too; advancing again is
+    refused until reset() restores a state."""
+    from soil import layout as L
+
+    p = soil.get_params()
+    bed = Bed.from_particles(p, np.array([[0.5, -0.3]]), np.array([p.radius_m]), 1.0, 0.5,
+                             velocities_m_s=np.array([[0.0, -0.1]]))
+    sim = soil.SoilSim(bed, sleep=False)
+    sim.P[0, L.W] = np.nan
+    with pytest.raises(RuntimeError, match="non-finite"):
+        sim.advance(1e-3)
+    with pytest.raises(RuntimeError, match="reset"):
+        sim.advance(1e-3)
+    sim.reset()
+    sim.advance(1e-3)
+    assert np.isfinite(sim.omega_rad_s).all() and np.isfinite(sim.positions_m).all()

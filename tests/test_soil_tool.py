@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import soil
+from soil.bed import Bed
 
 
 @pytest.fixture(scope="module")
@@ -325,3 +326,57 @@ def test_a_contact_keeps_its_springs_across_a_vertex(v_mps):
     assert min(rel) < 0.2995 and max(rel) > 0.3005  # it did cross the vertex, in contact
     assert np.abs(b[:, 0]).max() > 0.1  # a real tangential load (N)
     np.testing.assert_allclose(a[:, :4], b[:, :4], rtol=0, atol=1e-9)
+
+
+def _pinned_particle_under_a_plate() -> tuple[soil.SoilSim, soil.Tool]:
+    """One particle held in place (infinite mass) just under a flat plate tool; no gravity."""
+    from soil import layout as L
+
+    p = soil.get_params("paper_table3", gravity_m_s2=0.0)
+    r = p.radius_m
+    tool = soil.Tool(points_local_m=[[-0.02, 0.0], [0.02, 0.0]], width_m=[0.1])
+    bed = Bed.from_particles(p, np.array([[0.5, 0.2 - 0.002 - 0.98 * r]]), np.array([r]),
+                             1.0, 0.5)
+    sim = soil.SoilSim(bed, tools=[tool], walls=(), sleep=False)
+    sim.P[0, L.IM] = 0.0
+    sim.P[0, L.II] = 0.0
+    return sim, tool
+
+
+def test_a_tool_that_jumps_leaves_no_contact_springs_behind():
+    """A tool moved far between two advance calls releases its contacts: their tangential
+    springs are cleared, and touching the particle again gives a fresh contact's force (the
+    kernel only visits particles near a segment's current position)."""
+    touch = np.array([[0.5, 0.2, 0.0]])
+    slide = np.array([[0.02, 0.0, 0.0]])
+    still = np.zeros((1, 3))
+    sim, _ = _pinned_particle_under_a_plate()
+    dt = sim.dt_s
+    for k in range(20):  # a sliding contact builds a tangential spring
+        sim.advance(dt, touch + k * dt * slide, slide)
+    assert sim.th_t[0, 0] != 0.0
+    sim.advance(dt, np.array([[0.5, 0.5, 0.0]]), still)  # lifted 0.3 m in one call
+    assert sim.th_t[0, 0] == 0.0 and sim.th_r[0, 0] == 0.0
+    again = sim.advance(dt, touch, still).force_N[0, 0]
+    fresh, _ = _pinned_particle_under_a_plate()
+    first = fresh.advance(dt, touch, still).force_N[0, 0]
+    # Exact: the same overlap, velocities and (zero) springs in both.
+    assert again.tolist() == first.tolist()
+    assert first[1] > 0.0 and first[0] == 0.0  # pushed up, no friction yet
+
+
+def test_a_tool_that_follows_on_keeps_its_contact_springs():
+    """Poses that continue where the last call ended (within the skin) keep the springs:
+    the jump check does not fire for a continuous motion split into calls."""
+    touch = np.array([[0.5, 0.2, 0.0]])
+    slide = np.array([[0.02, 0.0, 0.0]])
+    one, _ = _pinned_particle_under_a_plate()
+    two, _ = _pinned_particle_under_a_plate()
+    dt = one.dt_s
+    one.advance(20 * dt, touch, slide)
+    for k in range(20):
+        two.advance(dt, touch + k * dt * slide, slide)
+    # 1e-9 relative: the same substeps, poses composed as x0 + k dt v in one and as one
+    # start plus tau v in the other (round-off of the pose only).
+    assert two.th_t[0, 0] == pytest.approx(one.th_t[0, 0], rel=1e-9)
+    assert two.th_t[0, 0] != 0.0
