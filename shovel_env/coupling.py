@@ -2,9 +2,10 @@
 
 One control step (``control_dt_s``, default 0.1 s: at 165 r/min a decision every 99 deg
 of crank, several per bite) is ``n_multibody`` multibody steps (``multibody_dt_s``, default
-1 ms: the soil's loads reach the linkage once per step; at 165 r/min the knife tip moves up
-to 7.9 / 13.9 / 21.2 mm in it with cranks of 115 / 155 / 185 mm, while the DEM moves the
-tool along its rigid-body velocity in its own substeps);
+1 ms: the soil's loads reach the linkage once per step; at 165 r/min the tip of a 185 mm
+knife moves up to 7.9 / 13.9 / 21.2 mm in it with cranks of 115 / 155 / 185 mm, of a
+230 mm knife 8.4 / 14.8 / 22.5 mm, while the DEM moves the tool along its rigid-body
+velocity in its own substeps);
 each multibody step runs ``n_dem`` DEM substeps of at most the soil's stable step. Both
 counts are derived from the three times and checked (``n_multibody`` must be a whole
 number), never stored separately.
@@ -365,7 +366,11 @@ def soil_tool(link: Linkage):
     """The soil's tool for a linkage: one contiguous polyline fixed in the rod frame (origin
     B, x along B->C), C -> gauge -> E -> knife -> tip, with a vertex at the strain gauge so
     that every segment lies wholly above or below it, and each segment's real width (the
-    bar's 40 mm, then the knife's), as a :class:`soil.Tool`."""
+    bar's 40 mm, then the knife's), as a :class:`soil.Tool`. One plate thickness serves the
+    whole polyline (``soil.Tool`` takes one), the knife's 4 mm, so the bar, 12 mm thick in
+    the plane, is 8 mm thinner here; E stays at least 23 mm above the original surface for
+    every allowed geometry and depth (session 15 review), so only heaped soil meets the
+    bar."""
     import soil
 
     polys = link.tool_polylines_local()

@@ -38,6 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shovel_env._io import is_real
+
 #: The paper's kinematic-analysis set (Section 2.1, after Eq. 10), metres.
 PAPER_L1_M = 0.115
 PAPER_L2_M = 0.235
@@ -90,7 +92,12 @@ class FourBar:
 
     def check(self) -> None:
         """Raise ``ValueError`` unless the lengths make a crank-rocker with AB the crank."""
-        names = {"crank AB": self.l1, "rod BC": self.l2, "rocker CD": self.l3, "frame AD": self.l4}
+        names = {"crank AB": self.l1, "rod BC": self.l2, "rocker CD": self.l3, "frame AD": self.l4,
+                 "extension CE": self.l5}
+        for k, v in names.items():
+            if not (is_real(v) and math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{k} = {v!r} m must be a positive finite length")
+        del names["extension CE"]
         desc = ", ".join(f"{k} = {v * 1e3:.1f} mm" for k, v in names.items())
         if self.grashof_margin() <= 0.0:
             raise ValueError(

@@ -34,8 +34,8 @@ Loads read out (both signed, both including the links' inertia and gravity):
   largest strain near the knife). It is the moment about the gauge point of everything
   that acts on the part beyond the section (knife plus bar below the gauge): external
   loads, gravity and d'Alembert inertia, from the part's Newton-Euler equations with
-  accelerations taken over each substep. Counter-clockwise positive: a force F at the
-  tip changes it by ``(tip - gauge) x F``.
+  the accelerations of the step's means (velocity change over the whole step).
+  Counter-clockwise positive: a force F at the tip changes it by ``(tip - gauge) x F``.
 """
 
 from __future__ import annotations
@@ -64,6 +64,12 @@ ROCKER_AREA_M2 = 0.030 * 0.010
 
 #: Fraction of a joint's position drift that pymunk corrects per substep.
 JOINT_CORRECTION = 0.02
+#: Below this crank rotation in one step (rad; about 1 r/min over a 1 ms step) the torque's
+#: sign comes from the quasi-static balance (dPE/dtheta minus the loads' generalised force)
+#: instead of the power balance, whose numerator there is mostly pymunk's joint-drift
+#: energy: with 1e-9 rad a review (session 15) found the wrong sign on up to 8 % of steps at
+#: 0.001-0.3 r/min, on torques up to 425 N m; with 1e-4 rad on none.
+QUASI_STATIC_CRANK_STEP_RAD = 1e-4
 
 #: Allowed ranges of the constructor's lengths, mm (the uniform design's ranges lie inside).
 CRANK_RANGE_MM = (100.0, 200.0)
@@ -247,9 +253,13 @@ class Linkage:
         crank_angle0_rad: initial crank angle (counter-clockwise from +x); default: the
             angle at which the tip is highest.
         max_shaft_torque_Nm: torque limit of the shaft drive, N m. The default, 1500 N m,
-            is a stiff drive (engine flywheel behind a reduction gearbox): the links' own
-            inertia needs up to about 600 N m at 185 mm and 165 r/min, so a lower limit
-            would let the crank slow within each turn.
+            is a stiff drive (engine flywheel behind a reduction gearbox): at 165 r/min the
+            links' own inertia needs up to 610 N m with a 185 mm crank and a 185 mm knife
+            and 862 N m with a 230 mm knife (the uniform design's extremes; reference
+            inverse dynamics, session 15 review), so a lower limit would let the crank slow
+            within each turn. At this constructor's extremes (crank 200 mm, knife 260 mm) it
+            needs 1784 N m, above the default: there the motor saturates and the crank's
+            speed varies within the turn (``crank_speed_rpm``).
         max_substep_s: largest internal pymunk step, s.
         solver_iterations: pymunk solver iterations per step.
 
@@ -301,6 +311,15 @@ class Linkage:
                 f"extension_length_mm = {extension_length_mm!r} (the gauge sits on CE)"
             )
         self.max_substep_s = _check_range("max_substep_s", max_substep_s, 1e-5, 2e-3, "s")
+        if not (isinstance(solver_iterations, int | np.integer)
+                and not isinstance(solver_iterations, bool) and 1 <= solver_iterations <= 1000):
+            # (chipmunk aborts the process on a count below 1)
+            raise ValueError(
+                f"solver_iterations = {solver_iterations!r} must be an integer in [1, 1000]"
+            )
+        for name, value in (("x0_m", x0_m), ("crank_angle0_rad", crank_angle0_rad)):
+            if value is not None and not (is_real(value) and math.isfinite(value)):
+                raise ValueError(f"{name} = {value!r} must be a finite number")
         self.max_shaft_torque_Nm = _check_range(
             "max_shaft_torque_Nm", max_shaft_torque_Nm, 1.0, 1e5, "N m"
         )
@@ -598,7 +617,9 @@ class Linkage:
         (its own drift correction, made strong enough to hold 0.5 mm at 165 r/min, goes
         unstable near the transmission-angle extremes when the crank turns slowly).
         Velocities are left as the solver made them. Called after the energies for the
-        power balance are read, so the projection does not enter the torque's sign.
+        power balance are read; the loads' work is then taken to the projected pose, an
+        error in the balance of a few N m at 140 r/min under a 1.7 kN tip load (measured
+        in review, session 15), which does not change the sign where the torque matters.
         """
         car, crank = ops.handle(self.carriage), ops.handle(self.crank)
         rod, rocker = ops.handle(self.rod), ops.handle(self.rocker)
@@ -707,7 +728,7 @@ class Linkage:
         work = res.fx * (cog1.x - cog0x - dxc) + res.fy * (cog1.y - cog0y)
         work += res.couple_work(ang0, ang1)
         dcrank = ops.angle(crank) - crank0
-        if abs(dcrank) > 1e-9:
+        if abs(dcrank) > QUASI_STATIC_CRANK_STEP_RAD:
             balance = (ke1 - ke0 + pe1 - pe0 - work) / dcrank
         else:
             balance = self._quasi_static_torque()
@@ -770,7 +791,8 @@ class Linkage:
 
     @property
     def shaft_power_W(self) -> float:
-        """Mean shaft power over the last step: torque times crank speed, W."""
+        """Shaft power: the last step's mean torque times the crank's speed at the step's
+        end, W."""
         return self.shaft_torque_Nm * (self.crank.angular_velocity - self.carriage.angular_velocity)
 
     def positions(self) -> dict[str, tuple[float, float]]:

@@ -11,7 +11,8 @@ simulated in EDEM-ADAMS, fitted by
 with X1 forward speed (m/s), X2 shaft speed (r/min), X3 crank length (mm), X4 knife length
 (mm) and shape dummies A1 pointed curved, A2 pointed straight, A3 straight-edge curved
 (straight-edge straight is the reference level). T and M are the peak values of a run,
-N m. Each equation has 7 coefficients for 8 runs; both reproduce Table 6 within 1 %.
+N m. Each equation has 7 coefficients for 8 runs; both reproduce Table 6 within 1.1 % (the
+largest: Eq. 14 for run 2, +1.06 %; every other run within 1 %).
 The values here are the equations' own, negative ones included: at the paper's optimum
 (0.45 m/s, 140 r/min, 155 mm, 185 mm, pointed straight) they give T = -20.75 N m and
 M = -3.14 N m, an extrapolation with no physical meaning, which this module does not hide.

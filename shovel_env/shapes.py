@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shovel_env._io import is_real
+
 SHAPES = ("pointed_curved", "pointed_straight", "straight_curved", "straight_straight")
 STEEL_DENSITY_KG_M3 = 7801.0  # paper, Table 3
 KNIFE_WIDTH_M = 0.150
@@ -105,12 +107,13 @@ def make_knife(
     """
     if shape not in SHAPES:
         raise ValueError(f"shovel_shape = {shape!r} is unknown; allowed: {', '.join(SHAPES)}")
-    if not (np.isfinite(length_m) and length_m > 0.0):
+    if not (is_real(length_m) and np.isfinite(length_m) and length_m > 0.0):
         raise ValueError(f"length_m = {length_m!r} must be a positive finite length in metres")
-    if not (np.isfinite(width_m) and width_m > 0.0):
+    if not (is_real(width_m) and np.isfinite(width_m) and width_m > 0.0):
         raise ValueError(f"width_m = {width_m!r} must be a positive finite width in metres")
-    if int(n_segments) < 2:
-        raise ValueError(f"n_segments = {n_segments!r} must be at least 2")
+    if not (isinstance(n_segments, int | np.integer) and not isinstance(n_segments, bool)
+            and n_segments >= 2):
+        raise ValueError(f"n_segments = {n_segments!r} must be an integer of at least 2")
     n = int(n_segments)
     s = np.linspace(0.0, length_m, n + 1)
     if shape.endswith("_curved"):

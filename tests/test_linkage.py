@@ -214,6 +214,12 @@ def test_static_bending_is_the_weight_of_the_knife() -> None:
         (dict(shovel_length_mm=300), "shovel_length_mm"),
         (dict(working_depth_mm=80), "working_depth_mm"),
         (dict(shovel_shape="round"), "shovel_shape"),
+        (dict(solver_iterations=0), "solver_iterations"),  # chipmunk would abort the process
+        (dict(solver_iterations=2.7), "solver_iterations"),
+        (dict(solver_iterations=True), "solver_iterations"),
+        (dict(x0_m=float("nan")), "x0_m"),
+        (dict(crank_angle0_rad=float("inf")), "crank_angle0_rad"),
+        (dict(crank_angle0_rad=True), "crank_angle0_rad"),
     ],
 )
 def test_bad_geometry_raises(kwargs: dict, fragment: str) -> None:
@@ -318,3 +324,61 @@ def test_chipmunk_calls_match_the_public_api_bit_for_bit() -> None:
     # Exact: the two paths call the same chipmunk functions on the same numbers.
     assert fast == public
     assert all(math.isfinite(v) for row in fast for v in row)
+
+
+@pytest.mark.parametrize(
+    "lengths, fragment",
+    [
+        (dict(l1=float("nan")), "crank AB"),
+        (dict(l1=-0.1), "crank AB"),
+        (dict(l3=0.0), "rocker CD"),
+        (dict(l5=float("inf")), "extension CE"),
+    ],
+)
+def test_fourbar_check_refuses_non_lengths(lengths: dict, fragment: str) -> None:
+    """NaN passes every comparison of the Grashof test: lengths are checked first."""
+    d = dict(l1=0.155, l2=0.235, l3=0.300, l4=0.320, l5=0.350, **{})
+    d.update(lengths)
+    with pytest.raises(ValueError, match=fragment):
+        geometry.FourBar(**d).check()
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [(dict(n_segments=2.5), "n_segments"), (dict(n_segments=1), "n_segments"),
+     (dict(length_m=True), "length_m"), (dict(width_m="0.1"), "width_m")],
+)
+def test_make_knife_refuses_bad_input(kwargs: dict, fragment: str) -> None:
+    from shovel_env.shapes import make_knife
+
+    args = dict(shape="pointed_straight", length_m=0.185, **{})
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=fragment):
+        make_knife(**args)
+
+
+def test_torque_sign_while_the_crank_creeps() -> None:
+    """At 0.001-0.3 r/min under a soil-like tip load the torque keeps the sign of the
+    reference inverse dynamics (the quasi-static balance takes over below
+    QUASI_STATIC_CRANK_STEP_RAD per step; the power balance's numerator there is mostly
+    joint-drift energy and gave the wrong sign on up to 8 % of such steps)."""
+    force = np.array([-300.0, 450.0])
+    wrong = total = 0
+    for rpm in (0.001, 0.01, 0.3):
+        for th0 in np.linspace(0.0, 2 * np.pi, 8, endpoint=False):
+            link = Linkage(crank_length_mm=155, shovel_length_mm=185, crank_angle0_rad=th0)
+            link.set_speeds(0.0, rpm)
+            link.start_at_speed()
+            link.apply_force("tip", force)
+            ref = ReferenceMechanism(link)
+            w = rpm * 2 * math.pi / 60
+            link.step(1e-3)  # the solver's warm start
+            for _ in range(10):
+                link.step(1e-3)
+                expected = ref.torque(link.crank_angle_rad, w, tip_force=force,
+                                      knife_uv=link.knife.tip_uv)
+                if abs(expected) > 20.0:  # away from the zero crossings
+                    total += 1
+                    wrong += np.sign(link.shaft_torque_Nm) != np.sign(expected)
+    assert total > 100
+    assert wrong == 0
