@@ -15,10 +15,14 @@ all three of the same soil (``paper_table3``, the env's; ``--param FIELD=VALUE .
 overrides fields of it in all three) and bin length, and reports for
 each the furrow depth over the measured columns (the env's measure: the deepest particle
 that moved one radius or lost half its bonds, per 10 mm column; in 3-D only particles
-within the knife's half-width of its centre plane count), its profile across the bin
-(3-D), the soil's share of the shaft torque (by virtual power, from the soil's force and
-moment on the tool) and the bonds broken. The ``3d`` run takes minutes (about 15 000
-spheres at a 97 us step); ``--quick`` runs a short, narrow bin for the tests.
+within the knife's half-width of its centre plane count), in 3-D also per slab of the
+plane's thickness (2 r) across the knife, the centre slab (``furrow_centre_slab_depth_mm``)
+being the like-for-like figure for the plane bed (its one slab meets the whole knife
+profile, tip included; the band's deepest particle is a maximum over about nine slabs),
+its profile across the bin (3-D), the soil's share of the shaft torque (by virtual
+power, from the soil's force and moment on the tool) and the bonds broken. The ``3d`` run
+takes minutes (about 15 000 spheres at a 97 us step); ``--quick`` runs a short, narrow bin
+for the tests.
 """
 
 from __future__ import annotations
@@ -157,6 +161,15 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
     # the furrow: only the particles whose bed position lay within the knife's half-width
     sel = inx & (np.abs(x0[:, 2]) < half)
     strip_cols = np.zeros(ncol)
+    # the same per slab of the plane model's thickness (2 r) across the knife's width, the
+    # centre slab (|z| < r) first: the plane bed's one slab meets the whole knife profile,
+    # tip included, as the centre slab does, and a deepest value over the ~9 slabs of the
+    # band is deeper by extreme-value statistics alone (session 15 review)
+    slab = p.slab_thickness_m
+    nsh = int(math.floor(half / slab - 0.5))  # whole slabs each side of the centre one
+    slab_k = np.rint(x0[:, 2] / slab).astype(int)
+    slab_sel = inx & (np.abs(slab_k) <= nsh) & (np.abs(x0[:, 2]) < (nsh + 0.5) * slab)
+    slab_cols = np.zeros((ncol, 2 * nsh + 1))
     n = len(traj["poses"])
     every = max(1, int(round(TILLAGE_EVERY_S / traj["dt_s"])))
     loads = np.zeros((n, 4))
@@ -169,6 +182,8 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
         np.maximum.at(cell, (col[loose], zc[loose]), dep[loose])
         ls = loose & sel
         np.maximum.at(strip_cols, col[ls], dep[ls])
+        lk = loose & slab_sel
+        np.maximum.at(slab_cols, (col[lk], slab_k[lk] + nsh), dep[lk])
 
     for k in range(n):
         loads[k] = sim.advance(traj["dt_s"], traj["poses"][k][None], traj["velocities"][k][None])[0]
@@ -185,6 +200,11 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
     out = {"model": "3d", "n_particles": bed.n_particles, "n_bonds": bed.n_bonds,
            "width_mm": width_m * 1e3, "dt_s": sim.dt_s, "bed_s": t_bed, "wall_s": wall,
            **_furrow(strip_cols, lo_m, hi_m),
+           "furrow_centre_slab_depth_mm": _furrow(slab_cols[:, nsh], lo_m, hi_m)[
+               "furrow_depth_mm"],
+           "furrow_slab_depth_mm": [round(_furrow(slab_cols[:, k], lo_m, hi_m)[
+               "furrow_depth_mm"], 2) for k in range(2 * nsh + 1)],
+           "slab_z_mm": [round(float((k - nsh) * slab) * 1e3, 1) for k in range(2 * nsh + 1)],
            "profile_z_mm": [round(float(z) * 1e3, 1) for z in zmid],
            "profile_depth_mm": [round(float(d), 1) for d in profile],
            "soil_torque_turn_peaks_Nm": peaks,
@@ -333,6 +353,12 @@ def main(argv: list[str] | None = None) -> int:
             "furrow_depth_mean_mm": float(d.mean()),
             "furrow_depth_sd_over_seeds_mm": float(d.std(ddof=1)) if d.size > 1 else 0.0,
             "soil_torque_peak_median_over_seeds_Nm": float(np.median(t))}
+        if m == "3d":
+            c = np.array([r["furrow_centre_slab_depth_mm"] for r in report["runs"]
+                          if r["model"] == m])
+            report["summary"][m]["furrow_centre_slab_depth_mean_mm"] = float(c.mean())
+            report["summary"][m]["furrow_centre_slab_depth_sd_over_seeds_mm"] = (
+                float(c.std(ddof=1)) if c.size > 1 else 0.0)
     text = json.dumps(report, indent=1)
     if a.out:
         atomic_write(a.out, lambda tmp: Path(tmp).write_text(text + "\n"))

@@ -34,6 +34,16 @@ def test_quick_report(tmp_path, capsys):
     # the knife's strip is dug deeper than the soil at the walls, 25 mm beside its edges
     prof = np.array(three["profile_depth_mm"])
     assert prof[4:7].mean() > prof[[0, -1]].mean()
+    # per slab of the plane's 16 mm thickness across the 150 mm knife: nine, centred on it
+    assert three["slab_z_mm"] == [float(z) for z in range(-64, 65, 16)]
+    slabs = three["furrow_slab_depth_mm"]
+    assert three["furrow_centre_slab_depth_mm"] == pytest.approx(slabs[4], abs=0.005)
+    # the band's deepest particle per column bounds every slab's (its particles include
+    # theirs), so its mean bounds every slab's mean (0.005: the slabs' two-decimal rounding)
+    assert three["furrow_depth_mm"] >= max(slabs) - 0.005
+    assert 50.0 < three["furrow_centre_slab_depth_mm"] <= 136.0
+    c = rep["summary"]["3d"]
+    assert c["furrow_centre_slab_depth_mean_mm"] == three["furrow_centre_slab_depth_mm"]
 
 
 def test_plane_over_seeds(capsys):
