@@ -469,3 +469,22 @@ def test_a_contact_keeps_its_springs_across_a_plate_vertex(widths, v_mps):
     assert a[:, 4].min() < 0.2995 and a[:, 4].max() > 0.3005  # across the vertex
     assert np.abs(b[:, 0]).max() > 0.01  # a real tangential load (N)
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+
+
+def test_a_sphere_sliding_on_the_floor_decelerates_at_mu_g():
+    """Coulomb's limit in 3-D, analytically, sliding along a direction off both axes: the
+    speed falls at mu g of the soil-steel pair over the first 15 ms (the sphere rolls only
+    after v0 / (3.5 mu g) = 24 ms at 0.5 m/s), and the direction of travel is kept. 2 %: the
+    normal dashpot's transients and the spring's pre-slip build-up (measured -0.6 %)."""
+    p = soil.get_params("paper_table3")
+    r = p.radius_m
+    s = sim3(p, [[0.5, -0.5 + 0.999 * r, 0.0]], [r])
+    for _ in range(50):  # settled on the floor
+        s.advance(1e-3)
+    s.V[0] = [0.3, 0.0, 0.4]
+    s.W[0] = 0.0
+    for _ in range(15):
+        s.advance(1e-3)
+    speed = float(np.hypot(s.V[0, 0], s.V[0, 2]))
+    assert (0.5 - speed) / 0.015 == pytest.approx(p.friction_steel * p.gravity_m_s2, rel=0.02)
+    assert s.V[0, 2] / s.V[0, 0] == pytest.approx(0.4 / 0.3, rel=1e-6)

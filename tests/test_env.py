@@ -142,10 +142,10 @@ def test_different_seeds_differ_with_soil_variation() -> None:
     a = _rollout(gym.make("ShovelSoil-v0", **kw), 1, n, actions)
     b = _rollout(gym.make("ShovelSoil-v0", **kw), 2, n, actions)
     assert a[-1][2]["bonds_broken"] > 0, "the knife must have cut soil within the steps"
-    assert any(
-        ia["shaft_torque_Nm"] != ib["shaft_torque_Nm"]
-        for (_, _, ia), (_, _, ib) in zip(a, b, strict=True)
-    )
+    # the soil differs, not just a round-off: bonds broken and the loads of the cutting steps
+    assert a[-1][2]["bonds_broken"] != b[-1][2]["bonds_broken"]
+    cut = [k for k, (_, _, ia) in enumerate(a) if ia["bonds_broken"] > 0]
+    assert all(a[k][2]["shaft_torque_Nm"] != b[k][2]["shaft_torque_Nm"] for k in cut[1:])
 
 
 @pytest.mark.parametrize("kwargs", [REG, SHORT_DEM], ids=["regression", "dem"])
@@ -196,7 +196,139 @@ def test_reward_terms_sum_and_info_is_stable(kwargs: dict) -> None:
         assert isinstance(r, float) and isinstance(term, bool) and isinstance(trunc, bool)
         assert set(info) == INFO_KEYS
         assert {k: type(v) for k, v in info.items()} == types
-        assert r == pytest.approx(sum(info[f"reward_{t}"] for t in REWARD_TERMS), abs=1e-12)
+        # exactly: the reward is the float sum of the same terms in the same order
+        assert r == sum(info[f"reward_{t}"] for t in REWARD_TERMS)
+
+
+@pytest.mark.parametrize("kwargs", [REG, SHORT_DEM], ids=["regression", "dem"])
+def test_observation_reward_and_info_follow_their_formulas(kwargs: dict) -> None:
+    """Every observation entry, reward term and the bookkeeping info keys, recomputed from
+    the env's state and info at each step by the documented formulas (README, "Observation"
+    and "Reward"): exact for the rewards (the same float operations), float32 rounding for
+    the observation. On DEM the step's peak load is at least its mean, and above it once the
+    knife is in the soil (the reward uses the peak)."""
+    from shovel_env.env import (
+        DEFAULT_REWARD_WEIGHTS as W,
+    )
+    from shovel_env.env import (
+        LOAD_SCALE_NM,
+        MIN_TILLED_DEPTH_M,
+        UNTILLED_AREA_SCALE_M2,
+    )
+
+    env = gym.make("ShovelSoil-v0", **kwargs)
+    u = env.unwrapped
+    obs, info = env.reset(seed=1)
+    assert info["x_m"] == 0.0 and obs[11] == 0.0
+    sim = u.sim
+    span = sim.x_end_m - sim.x_start_m
+    lo, hi = u.observation_space.low, u.observation_space.high
+    x_prev, strict_peak, untilled_seen, on_bin = sim.x_start_m, False, False, False
+    power_checked = False
+    for k in range(32):
+        fwd, shaft = (0.45, 65.0) if k < 25 else (0.3, 140.0)
+        done0 = sim.tillage.n_done
+        obs, r, term, trunc, info = env.step(_constant(env, fwd, shaft))
+        link_x = sim.x_m if kwargs is REG else sim.link.x_m
+        th = sim.theta1 if kwargs is REG else sim.link.crank_angle_rad
+        assert info["x_m"] == link_x - sim.x_start_m
+        expected = np.clip([
+            math.sin(th), math.cos(th),
+            info["forward_speed_mps"] / 0.45, info["shaft_speed_rpm"] / 165.0,
+            fwd / 0.45, shaft / 165.0,
+            info["shaft_torque_Nm"] / LOAD_SCALE_NM, info["shaft_torque_peak_Nm"] / LOAD_SCALE_NM,
+            info["bending_moment_Nm"] / LOAD_SCALE_NM,
+            info["bending_moment_peak_Nm"] / LOAD_SCALE_NM,
+            info["depth_mm"] / 100.0, info["x_m"] / span,
+        ], lo, hi)
+        # float32 rounding of each entry (set-points: the action's own float32 rounding)
+        assert obs == pytest.approx(expected.astype(np.float32), rel=1e-6, abs=1e-6)
+        assert info["reward_torque"] == -W["torque"] * info["shaft_torque_peak_Nm"] / 100.0
+        assert info["reward_bending"] == -W["bending"] * info["bending_moment_peak_Nm"] / 100.0
+        assert info["reward_time"] == -W["time"] * 0.1
+        assert info["reward_progress"] == W["progress"] * (link_x - x_prev)
+        # the columns this step finished, read before any later step can deepen them
+        d = sim.tillage.depth_m[done0:sim.tillage.n_done]
+        area = float(np.clip(MIN_TILLED_DEPTH_M - d, 0.0, None).sum() * 0.01)
+        assert info["untilled_area_m2"] == area
+        assert info["reward_untilled"] == -W["untilled"] * area / UNTILLED_AREA_SCALE_M2
+        untilled_seen |= area > 0.0
+        assert r == sum(info[f"reward_{t}"] for t in REWARD_TERMS)
+        if kwargs is REG:
+            # the equations' own loads: the peak is the mean; power = T * crank speed
+            assert info["shaft_torque_Nm"] == info["shaft_torque_peak_Nm"]
+            w = info["shaft_speed_rpm"] * 2 * math.pi / 60.0
+            # a step wholly over the bin (loads on the step before too) after 1.5 s, where
+            # the lagged speeds change by under 1 % within a step, so the step's mean power
+            # is the end-of-step torque times speed within 2 %
+            if info["shaft_torque_Nm"] != 0.0 and on_bin and 15 <= k < 25:
+                assert info["power_W"] == pytest.approx(info["shaft_torque_Nm"] * w, rel=2e-2)
+                power_checked = True
+            on_bin = info["shaft_torque_Nm"] != 0.0
+        else:
+            assert info["shaft_torque_peak_Nm"] >= info["shaft_torque_Nm"] >= 0.0
+            assert info["bending_moment_peak_Nm"] >= info["bending_moment_Nm"] >= 0.0
+            strict_peak |= info["shaft_torque_peak_Nm"] > 1.01 * info["shaft_torque_Nm"]
+        x_prev = link_x
+        if term or trunc:
+            break
+    if kwargs is REG:
+        assert power_checked and untilled_seen  # 415 mm bites leave ridges on the envelope
+    else:
+        assert strict_peak
+
+
+def test_tilled_depth_is_the_deepest_loosened_particle_bottom_per_column() -> None:
+    """The DEM tillage measure on planted particles: a particle moved more than its radius
+    from its bed position marks its 10 mm column (by its bed x) tilled down to its bed
+    bottom (bed y minus its radius, below the surface); one moved 0.9 radii does not; the
+    deepest marked particle of a column sets it; depths are exact."""
+    from soil import layout as L
+
+    env = gym.make("ShovelSoil-v0", **SHORT_DEM)
+    env.reset(seed=0)
+    be = env.unwrapped.sim
+    sim = be.sim
+    xy0, r = be.bed_xy, be.bed_r
+    be._update_tillage()
+    assert not be.tillage.depth_m.any()  # nothing has moved yet
+    # three particles: a deep and a shallow one in one column, a third moved too little
+    col = (xy0[:, 0] / 0.01).astype(int)
+    deep = int(np.argmin(np.where(col == 20, xy0[:, 1], np.inf)))
+    shallow = int(np.argmax(np.where(col == 20, xy0[:, 1], -np.inf)))
+    short = int(np.argmin(np.where(col == 40, xy0[:, 1], np.inf)))
+    for i, f in ((deep, 1.1), (shallow, 1.1), (short, 0.9)):
+        sim.P[i, L.Y] = xy0[i, 1] + f * r[i]
+    be._update_tillage()
+    d = be.tillage.depth_m
+    assert d[20] == -(xy0[deep, 1] - r[deep])
+    assert d[20] > -(xy0[shallow, 1] - r[shallow])
+    assert d[40] == 0.0
+    assert np.count_nonzero(d) == 1
+
+
+def test_episode_ends_by_the_bin_or_the_time_limit() -> None:
+    """At the slowest forward speed the default 3.5 m bin is tilled within the 600-step
+    (60 s) limit: terminated, not truncated, after about 430 steps (3.6 m of travel at
+    0.1 m/s less the drive's start-up); a 20 m bin is cut off by the limit at step 600,
+    truncated and not terminated."""
+    from shovel_env import MAX_EPISODE_STEPS
+
+    assert MAX_EPISODE_STEPS == 600
+    for length, want in ((3.5, "terminated"), (20.0, "truncated")):
+        env = gym.make("ShovelSoil-v0", **REG, bin_length_m=length)
+        env.reset(seed=0)
+        a = _constant(env, 0.1, 100.0)
+        steps, term, trunc = 0, False, False
+        while not (term or trunc):
+            _, _, term, trunc, _ = env.step(a)
+            steps += 1
+        if want == "terminated":
+            assert term and not trunc
+            # +-15 steps: the carriage's start-up lag (0.5 s) and the knife's reach
+            assert steps == pytest.approx(430, abs=15)
+        else:
+            assert trunc and not term and steps == 600
 
 
 def test_reward_weights_scale_their_terms() -> None:
@@ -584,8 +716,9 @@ def test_rigid_obstacle_reaction_in_torque_and_bending() -> None:
 
 @pytest.mark.slow
 def test_constant_optimum_episode_tills_the_bin() -> None:
-    """0.45 m/s and 140 r/min over the default 3.5 m bin: report depth and pitch (the
-    paper's Table 4: 102.66 mm, 193.5 mm)."""
+    """0.45 m/s and 140 r/min over the default 3.5 m bin: report depth and pitch beside the
+    paper's Table 4 (102.66 mm, 193.5 mm); the pitch is checked to 0.2 mm, the depth
+    against our own measured spread (the paper's is not met, see the assertion)."""
     env = gym.make("ShovelSoil-v0", soil_variation=0.0)
     env.reset(seed=0)
     depths, pitches = [], []
@@ -600,7 +733,12 @@ def test_constant_optimum_episode_tills_the_bin() -> None:
     assert term, "the bin must be finished before the time limit"
     print(f"depth {np.mean(depths):.1f} mm (paper 102.66), pitch {pitches[-1]:.1f} mm (193.5)")
     assert pitches[-1] == pytest.approx(192.9, abs=0.2)
-    assert np.mean(depths) > 90.0
+    # The furrow is deeper than the knife's 100 mm reach and than the paper's 102.66 mm
+    # (README, "Why the furrow is too deep"): on this bed 122.8 mm (session 15), over six
+    # beds 118.9 +- 2.5 mm (SD; constant_run's interior columns). 100-135 mm: the knife's
+    # reach to about four SD beyond the six beds' spread, so a tillage measure that stops
+    # counting the loosened soil below the tip, or counts the bed's floor, fails here.
+    assert 100.0 < np.mean(depths) < 135.0
 
 
 def test_bin_start_is_a_free_face() -> None:
@@ -663,6 +801,9 @@ def test_bin_depth_sets_the_bed() -> None:
         assert bottom == pytest.approx(-depth, abs=1e-3)  # settled on the floor (Hertz overlap)
     n_deep = deep.unwrapped.sim.sim.n_particles
     n_def = default.unwrapped.sim.sim.n_particles
+    # 5 %: the count is the bed's area times the packing density to within the ragged
+    # surface row (the deposition keeps centres up to 0.4 r above the surface; a row of
+    # 16 mm disks is about 5-8 % of these 0.2 and 0.3 m beds)
     assert n_deep == pytest.approx(1.5 * n_def, rel=0.05)
 
 

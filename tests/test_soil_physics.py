@@ -196,3 +196,24 @@ def test_same_seed_bit_identical(tmp_path):
         np.testing.assert_array_equal(x, y)
     c = soil.build_bed(p, length_m=0.3, depth_m=0.08, seed=6, cache=False)
     assert c.n_particles != a.n_particles or not np.array_equal(c.positions_m, a.positions_m)
+
+
+def test_a_particle_sliding_on_the_floor_decelerates_at_mu_g():
+    """Coulomb's limit, analytically: a sphere resting on the floor and launched with no
+    spin slides, the friction force at its limit mu m g, until it rolls (after
+    v0 / (3.5 mu g) = 24 ms at 0.5 m/s); over the first 15 ms it slows at mu g of the
+    soil-steel pair. 2 %: the normal force's dashpot transients and the spring's pre-slip
+    build-up (measured -0.4 %)."""
+    from soil import layout as L
+
+    p = soil.get_params("paper_table3")
+    r = p.radius_m
+    bed = Bed.from_particles(p, np.array([[0.5, -0.2 + 0.999 * r]]), np.array([r]), 1.0, 0.2)
+    sim = soil.SoilSim(bed, walls=("floor",), sleep=False)
+    sim.advance(0.05)  # settled on the floor
+    sim.P[0, L.VX] = 0.5
+    sim.P[0, L.W] = 0.0
+    sim.advance(0.015)
+    decel = (0.5 - sim.velocities_m_s[0, 0]) / 0.015
+    assert decel == pytest.approx(p.friction_steel * p.gravity_m_s2, rel=0.02)
+    assert sim.omega_rad_s[0] < 0.0  # friction spins it forwards (clockwise for +x)

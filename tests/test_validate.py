@@ -130,11 +130,17 @@ def test_regression_refit_recovers_paper_equations() -> None:
         fit = validate.fit_regression(which, rows, y)
         assert fit["status"] == "fitted" and fit["residual_dof"] == 1
         assert fit["coefficients"] == pytest.approx(list(coef), rel=1e-6, abs=1e-6)
-    # the paper's own Table 6 values against its equations: within 1 % (FACTS.md)
+    # the paper's own Table 6 values against its equations, both quantities: within 1.1 %
+    # (the largest misfit, Eq. 14 on run 2, is +1.06 %; FACTS.md), and validate's copy of
+    # Eq. 13/14 against shovel_env.regression's, an independent transcription (1e-12)
+    from shovel_env.regression import peak_bending_Nm, peak_torque_Nm
+
     for r in TABLE6:
-        assert validate.predict("torque", list(validate.EQ13_PAPER), r[:5]) == pytest.approx(
-            r[5], rel=0.01
-        )
+        t = validate.predict("torque", list(validate.EQ13_PAPER), r[:5])
+        m = validate.predict("bending", list(validate.EQ14_PAPER), r[:5])
+        assert t == pytest.approx(r[5], rel=0.011) and m == pytest.approx(r[6], rel=0.011)
+        assert t == pytest.approx(peak_torque_Nm(*r[:5]), rel=1e-12)
+        assert m == pytest.approx(peak_bending_Nm(*r[:5]), rel=1e-12)
 
 
 def test_latin_hypercube_covers_ranges() -> None:
