@@ -143,9 +143,10 @@ class ShovelSoilEnv(gym.Env):
     ``bin_length_m`` (3.5), ``bin_depth_m`` (0.2: the soil bed's depth, DEM only, in
     [0.15, 0.5] m), ``bed_seed`` (0: which cached bed template),
     ``side_restraint`` (True: the soil beside the knife's strip, :class:`soil.SideRestraint`
-    with its defaults, among them ``support_factor`` 4.5, set from the 3-D strip of
-    :mod:`soil.dem3d`; a dict overrides them, e.g. ``{"support_factor": 1.0}``, the
-    at-rest strength; False: the bare plane bed), ``end_wall``
+    with its defaults, among them ``support_factor`` 16 (4.5 in sessions 12-14), set from
+    the 3-D strip of :mod:`soil.dem3d`; a dict overrides them, e.g.
+    ``{"support_factor": 1.0}``, the at-rest strength; False: the bare plane bed),
+    ``end_wall``
     (None: a wall at the bin's end only without the side restraint; True/False forces it),
     ``dem_dt_s`` (``"stable"``: each bed's stability limit, min(0.2 T_Rayleigh, 0.7 x the
     bond network's own limit), 1.71e-4 s for the uniform default soil and 1.43-1.66e-4 s

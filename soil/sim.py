@@ -75,9 +75,21 @@ FLOOR_BOND_RADII = 2.5
 #: at x4 (the slow point 2.7 off). Four more 3-D beds at the slow point (session 12) make
 #: it 115.2 +- 2.9 mm over ten: the plane at x4.5 lies +0.9 mm from it (0.8 standard
 #: errors), at x4 +2.1 mm (1.7); four more at the fast point make it 119.2 +- 1.5 mm, the
-#: plane -2.2 mm from it at x4.5 (2.0), -2.0 mm at x4 (1.9). A calibration against our own
-#: 3-D model, not against field data.
-SIDE_SUPPORT_FACTOR = 4.5
+#: plane -2.2 mm from it at x4.5 (2.0), -2.0 mm at x4 (1.9). Session 15: a review found that
+#: the 3-D furrow was the deepest loosened particle over the knife's whole 150 mm band,
+#: about nine slabs of the plane's thickness, a maximum the plane's one slab cannot match
+#: (nine plane beds' deepest per column: 144 against 120 mm). Like for like, the 3-D
+#: strip's centre slab (the one that meets the whole knife profile, as the plane slab
+#: does; shovel_env.strip3d ``furrow_centre_slab_depth_mm``) digs 110.3 / 109.6 / ... mm
+#: (beds 0-3, docs/soil.md "Session 15"), against the band's 122.7 / 122.0. The plane (30
+#: beds, 1.0 m bin) gives 120.3 / 115.7 / 113.2 / 112.0 / 111.1 / 110.8 / 108.7 mm at x4.5 /
+#: 8 / 12 / 16 / 24 / 32 / 100, its median soil torque peak 325 / 412 / 483 / 583 / 787 /
+#: 927 / 2485 N m against the 3-D strip's 598-609 N m (a lower bound: 12 % more in a 450 mm
+#: bin). At x16 the plane matches both, the furrow within 2 mm and the torque within 3 %
+#: at the optimum, and the torque at the field points within 14 % (327 / 325 against
+#: 3-D 364-395 / 327-360 N m), where x4.5 gave 30-45 % less (265 / 200). A calibration
+#: against our own 3-D model, not against field data.
+SIDE_SUPPORT_FACTOR = 16.0
 
 
 def variation_field(x_m: np.ndarray, variation: float, rng: np.random.Generator) -> np.ndarray:
@@ -115,9 +127,12 @@ class SideRestraint:
     slab's bulk density, z the depth below the surface, and ``f = support_factor`` the
     side faces' strength during a bite over the at-rest tau(z): while the knife pushes, the
     strip is near passive failure and the lateral stress on its side faces, with it their
-    shear strength, rises (a Rankine estimate: x1.7-2.1). The default, ``SIDE_SUPPORT_FACTOR``
-    = 4.5, is calibrated on the 3-D strip of :mod:`soil.dem3d` (docs/soil.md, "The 3-D check
-    of the side support"); 1 is the at-rest strength (the default before session 8); stiffness
+    shear strength, rises (a Rankine estimate: x1.7-2.1; the 3-D strip's side soil also
+    fails in a crescent reaching 60-70 mm beyond each knife edge, which the faces' shear
+    leaves out). The default, ``SIDE_SUPPORT_FACTOR`` = 16 (4.5 in sessions 12-14, 4
+    before), is calibrated on the 3-D strip of :mod:`soil.dem3d`, its centre slab's furrow
+    and its soil torque (docs/soil.md, "The 3-D check of the side support" and "Session
+    15"); 1 is the at-rest strength (the default before session 8); stiffness
     ``k_i = F_fail,i / failure_displacement_m``, dashpot ``2 damping_ratio sqrt(k_i m_i)``.
     The soil-variation field scales ``F_fail`` and ``k`` as it scales the bonds.
 

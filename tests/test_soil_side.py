@@ -109,8 +109,8 @@ def test_support_factor_scales_the_failure_force():
     args = (np.array([0.0, 0.1]), np.full(2, 1e-4), 0.016, 1000.0, 9.81)
     one = soil.SideRestraint(strip_width_m=0.1, support_factor=1.0).failure_force_N(*args)
     dflt = soil.SideRestraint(strip_width_m=0.1)
-    assert dflt.support_factor == soil.sim.SIDE_SUPPORT_FACTOR == 4.5
-    np.testing.assert_allclose(dflt.failure_force_N(*args), 4.5 * one, rtol=1e-12)
+    assert dflt.support_factor == soil.sim.SIDE_SUPPORT_FACTOR == 16.0
+    np.testing.assert_allclose(dflt.failure_force_N(*args), 16.0 * one, rtol=1e-12)
     zero = soil.SideRestraint(strip_width_m=0.1, support_factor=0.0).failure_force_N(*args)
     assert np.all(zero == 0.0) and np.all(one > 0)
 
