@@ -167,36 +167,32 @@ _PUBLIC_OPS = _Ops(
 )
 
 
+#: The chipmunk function behind each pymunk property that ``_LIB_OPS`` replaces.
+_CHIPMUNK_NAMES = dict(
+    velocity="cpBodyGetVelocity", angular_velocity="cpBodyGetAngularVelocity",
+    angle="cpBodyGetAngle", position="cpBodyGetPosition", rotation="cpBodyGetRotation",
+    local_to_world="cpBodyLocalToWorld",
+    velocity_at_local_point="cpBodyGetVelocityAtLocalPoint", set_force="cpBodySetForce",
+    set_torque="cpBodySetTorque", set_angle="cpBodySetAngle",
+    set_position="cpBodySetPosition", space_step="cpSpaceStep",
+    impulse="cpConstraintGetImpulse",
+)
+
+
 def _lib_ops() -> _Ops | None:
     """The chipmunk-level ops, or None where this pymunk does not expose them."""
     lib = _chipmunk_lib
-    names = ("cpBodyGetVelocity", "cpBodyGetAngularVelocity", "cpBodyGetAngle",
-             "cpBodyGetPosition", "cpBodyGetRotation", "cpBodyLocalToWorld",
-             "cpBodyGetVelocityAtLocalPoint", "cpBodySetForce", "cpBodySetTorque",
-             "cpBodySetAngle", "cpBodySetPosition", "cpSpaceStep", "cpConstraintGetImpulse")
     probe = pymunk.Body(1.0, 1.0)
-    if lib is None or not all(hasattr(lib, n) for n in names) or not hasattr(probe, "_body"):
-        return None
-    if not (hasattr(pymunk.Space(), "_space")
-            and hasattr(pymunk.SimpleMotor(probe, pymunk.Body(1.0, 1.0), 0.0), "_constraint")):
+    if (lib is None or not all(hasattr(lib, n) for n in _CHIPMUNK_NAMES.values())
+            or not hasattr(probe, "_body") or not hasattr(pymunk.Space(), "_space")
+            or not hasattr(pymunk.SimpleMotor(probe, pymunk.Body(1.0, 1.0), 0.0),
+                           "_constraint")):
         return None
     return _Ops(
         handle=lambda o: o._body,
         space_handle=lambda o: o._space,
         constraint_handle=lambda o: o._constraint,
-        velocity=lib.cpBodyGetVelocity,
-        angular_velocity=lib.cpBodyGetAngularVelocity,
-        angle=lib.cpBodyGetAngle,
-        position=lib.cpBodyGetPosition,
-        rotation=lib.cpBodyGetRotation,
-        local_to_world=lib.cpBodyLocalToWorld,
-        velocity_at_local_point=lib.cpBodyGetVelocityAtLocalPoint,
-        set_force=lib.cpBodySetForce,
-        set_torque=lib.cpBodySetTorque,
-        set_angle=lib.cpBodySetAngle,
-        set_position=lib.cpBodySetPosition,
-        space_step=lib.cpSpaceStep,
-        impulse=lib.cpConstraintGetImpulse,
+        **{field: getattr(lib, name) for field, name in _CHIPMUNK_NAMES.items()},
     )
 
 

@@ -80,12 +80,13 @@ FLOOR_BOND_RADII = 2.5
 #: about nine slabs of the plane's thickness, a maximum the plane's one slab cannot match
 #: (nine plane beds' deepest per column: 144 against 120 mm). Like for like, the 3-D
 #: strip's centre slab (the one that meets the whole knife profile, as the plane slab
-#: does; shovel_env.strip3d ``furrow_centre_slab_depth_mm``) digs 110.3 / 109.6 / ... mm
-#: (beds 0-3, docs/soil.md "Session 15"), against the band's 122.7 / 122.0. The plane (30
+#: does; shovel_env.strip3d ``furrow_centre_slab_depth_mm``) digs 110.3 / 109.6 / 110.8 /
+#: 104.3 mm, 108.8 +- 3.0 (beds 0-3, docs/soil.md "Session 15"), against the band's 122.7 /
+#: 122.0 / 125.4 / 119.7, and its soil torque peaks at 591 +- 20 N m. The plane (30
 #: beds, 1.0 m bin) gives 120.3 / 115.7 / 113.2 / 112.0 / 111.1 / 110.8 / 108.7 mm at x4.5 /
 #: 8 / 12 / 16 / 24 / 32 / 100, its median soil torque peak 325 / 412 / 483 / 583 / 787 /
-#: 927 / 2485 N m against the 3-D strip's 598-609 N m (a lower bound: 12 % more in a 450 mm
-#: bin). At x16 the plane matches both, the furrow within 2 mm and the torque within 3 %
+#: 927 / 2485 N m (the 3-D torque is a lower bound: 12 % more in a 450 mm bin). At x16 the
+#: plane matches both, the furrow within 3.2 mm (2.0 standard errors) and the torque within 3 %
 #: at the optimum, and the torque at the field points within 14 % (327 / 325 against
 #: 3-D 364-395 / 327-360 N m), where x4.5 gave 30-45 % less (265 / 200). A calibration
 #: against our own 3-D model, not against field data.

@@ -362,7 +362,9 @@ def test_a_tool_that_jumps_leaves_no_contact_springs_behind():
     first = fresh.advance(dt, touch, still).force_N[0, 0]
     # Exact: the same overlap, velocities and (zero) springs in both.
     assert again.tolist() == first.tolist()
-    assert first[1] > 0.0 and first[0] == 0.0  # pushed up, no friction yet
+    # pushed up, no friction yet (1e-12 of the normal force: the plate's world geometry is
+    # rebuilt from its pose each substep, so the tangent carries round-off)
+    assert first[1] > 0.0 and abs(first[0]) < 1e-12 * first[1]
 
 
 def test_a_tool_that_follows_on_keeps_its_contact_springs():
