@@ -593,6 +593,12 @@ class Linkage:
         return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
 
     # ------------------------------------------------------------------ stepping
+    @property
+    def _ops(self) -> _Ops:
+        """The pymunk accessors in use: chipmunk's functions unless ``use_chipmunk_lib`` is
+        off or this pymunk lacks them."""
+        return _LIB_OPS if (self.use_chipmunk_lib and _LIB_OPS is not None) else _PUBLIC_OPS
+
     def _energy(self, ops: _Ops = _PUBLIC_OPS) -> tuple[float, float]:
         """(kinetic energy in the carriage frame, potential energy), J."""
         vcx = ops.velocity(ops.handle(self.carriage)).x
@@ -684,7 +690,7 @@ class Linkage:
         n = max(1, math.ceil(dt / self.max_substep_s - 1e-9))
         h = dt / n
         self._set_joint_bias(h)
-        ops = _LIB_OPS if (self.use_chipmunk_lib and _LIB_OPS is not None) else _PUBLIC_OPS
+        ops = self._ops
         rod = ops.handle(self.rod)
         crank = ops.handle(self.crank)
         car = ops.handle(self.carriage)
@@ -816,7 +822,7 @@ class Linkage:
 
         The knife and bar polylines of ``tool_polylines_local`` are fixed in this frame.
         """
-        ops = _LIB_OPS if (self.use_chipmunk_lib and _LIB_OPS is not None) else _PUBLIC_OPS
+        ops = self._ops
         rod = ops.handle(self.rod)
         v = ops.velocity_at_local_point(rod, (0.0, 0.0))
         p = ops.position(rod)
