@@ -88,6 +88,25 @@ def trajectory(forward_mps: float, shaft_rpm: float, bin_length_m: float,
             "dt_s": dt_s}
 
 
+def tool_reach_beyond_ends_m(traj: dict, bin_length_m: float) -> float:
+    """How far any point of the soil tool's polyline reaches beyond either end of the bin
+    over the path ``traj`` (m; negative when it stays inside): behind the start at the first
+    sweep, past the end at the last."""
+    pts = traj["tool"].points_local_m
+    pose = traj["poses"]
+    c, s = np.cos(pose[:, 2:3]), np.sin(pose[:, 2:3])
+    x = pose[:, 0:1] + pts[None, :, 0] * c - pts[None, :, 1] * s
+    return max(-float(x.min()), float(x.max()) - bin_length_m)
+
+
+def retire_margin_m(traj: dict, bin_length_m: float, default_m: float) -> float:
+    """The retirement margin of a run along ``traj``: ``default_m``, or the tool's reach
+    beyond the ends plus ``coupling.RETIRE_CLEARANCE_M`` where that is farther (as the
+    env's DEM backend does), so that no particle the tool can still reach is retired."""
+    return max(default_m, tool_reach_beyond_ends_m(traj, bin_length_m)
+               + coupling.RETIRE_CLEARANCE_M)
+
+
 def soil_shaft_torque_Nm(force_N: np.ndarray, moment_Nm: np.ndarray, traj: dict) -> np.ndarray:
     """The soil's share of the shaft torque (N m, positive resisting the crank): the power
     the soil's force ``force_N`` (n, 2) and moment ``moment_Nm`` (n,) about B take from the
@@ -141,14 +160,16 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
     """The 3-D run (module doc) of the soil SOIL with the fields ``params`` overridden
     (None: none); returns its report."""
     import soil
-    from soil.dem3d import Sim3D, deposit3d
+    from soil.dem3d import RETIRE_MARGIN_M, Sim3D, deposit3d
 
     p = soil.get_params(SOIL, **(params or {}))
     t0 = time.perf_counter()
     bed = deposit3d(p, bin_length_m, width_m, depth_m, seed, verbose=verbose)
     t_bed = time.perf_counter() - t0
+    margin = retire_margin_m(traj, bin_length_m, RETIRE_MARGIN_M)
     sim = Sim3D(p, bed.positions_m, bed.radii_m, bin_length_m, width_m, depth_m,
-                bond_ij=bed.bond_ij, tools=[traj["tool"]], floor_bond=True)
+                bond_ij=bed.bond_ij, tools=[traj["tool"]], floor_bond=True,
+                retire_margin_m=margin)
     half = 0.5 * float(np.max(traj["tool"].width_m))
     x0, r = bed.positions_m, bed.radii_m
     col, inx, dep, ncol = _bed_columns(x0, r, bin_length_m)
@@ -213,6 +234,7 @@ def run_3d(traj: dict, bin_length_m: float, width_m: float, depth_m: float, seed
            "tool_side_force_peak_N": float(np.abs(loads[:, 2]).max()),
            "bonds_broken_tension": sim.bonds_broken_tension,
            "bonds_broken_shear": sim.bonds_broken_shear, "n_retired": sim.n_retired,
+           "retire_margin_m": margin,
            "particles_in_strip_counted": int(sel.sum())}
     return out
 
@@ -229,8 +251,9 @@ def run_plane(traj: dict, bin_length_m: float, depth_m: float, seed: int, lo_m: 
     bed = soil.build_bed(p, length_m=bin_length_m, depth_m=depth_m, seed=seed)
     half = 0.5 * float(np.max(traj["tool"].width_m))
     sr = soil.SideRestraint(strip_width_m=2 * half, support_factor=support_factor)
+    margin = retire_margin_m(traj, bin_length_m, soil.sim.RETIRE_MARGIN_M)
     sim = soil.SoilSim(bed, tools=[traj["tool"]], dt_s="stable", threads=1,
-                       walls=coupling.SOIL_WALLS, side=sr)
+                       walls=coupling.SOIL_WALLS, side=sr, retire_margin_m=margin)
     x0, r = bed.positions_m.copy(), bed.radii_m.copy()
     col, inx, dep, ncol = _bed_columns(x0, r, bin_length_m)
     depth = np.zeros(ncol)
@@ -254,7 +277,7 @@ def run_plane(traj: dict, bin_length_m: float, depth_m: float, seed: int, lo_m: 
     peaks = _turn_peaks(torque, traj, lo_m, hi_m)
     return {"model": "plane" if support_factor > 0 else "plane_bare",
             "n_particles": bed.n_particles, "support_factor": support_factor, "dt_s": sim.dt_s,
-            "wall_s": wall, **_furrow(depth, lo_m, hi_m),
+            "retire_margin_m": margin, "wall_s": wall, **_furrow(depth, lo_m, hi_m),
             "soil_torque_turn_peaks_Nm": peaks,
             "soil_torque_peak_median_Nm": float(np.median(peaks)) if peaks else float("nan"),
             "tool_force_peak_N": float(np.abs(force).max()),

@@ -1002,6 +1002,13 @@ class Sim3D:
                 rows.append(row)
         self.seg = np.array(rows, dtype=np.float64).reshape(-1, _NSEG)
         self.th = np.zeros((max(len(rows), 1), self.n, 6))
+        # per tool: its segment rows, and the farthest point of its polyline from its origin
+        # (m), for the jump check of advance; the pose where the last advance left it
+        tool_of = self.seg[:, _S_TOOL].astype(int)
+        self._tool_rows = [np.flatnonzero(tool_of == t) for t in range(len(self.tools))]
+        self._tool_reach_m = [float(np.hypot(*t.points_local_m.T).max()) for t in self.tools]
+        self._tool_end: list | None = None
+        self._failed = False
 
     def stable_dt_s(self) -> float:
         """Largest stable step (s): ``min(RAYLEIGH_FRACTION T_R, BOND_FRACTION 2 / omega
@@ -1034,6 +1041,9 @@ class Sim3D:
         state becomes non-finite (the step too large) or a particle has more than
         ``MAX_NEIGHBOURS`` candidate neighbours."""
         nt = len(self.tools)
+        if self._failed:
+            raise RuntimeError("Sim3D.advance stopped on an error in an earlier call; the "
+                               "state is not usable: build a new Sim3D")
         tq = np.zeros((max(nt, 1), 6))
         if nt:
             q = np.asarray(poses, dtype=np.float64).reshape(nt, 3)
@@ -1045,6 +1055,10 @@ class Sim3D:
             tq[:nt, 3:] = v
         if not (is_real(duration_s) and math.isfinite(duration_s) and duration_s > 0):
             raise ValueError(f"duration_s={duration_s!r} must be a finite number > 0")
+        # (a float32 would give the kernel a second signature and time_s float32 round-off)
+        duration_s = float(duration_s)
+        if nt and self._tool_end is not None:
+            self._forget_jumped_contacts(tq[:nt])
         # as the plane model: the fewest substeps of at most dt_s that fill the interval
         # exactly, so that the soil's clock keeps to the tools' path
         nsub = max(1, math.ceil(duration_s / self.dt_s - 1e-9))
@@ -1056,10 +1070,25 @@ class Sim3D:
                       self.cell_start, self.cell_list, nsub, dt, self.cnt)
         self.time_s += duration_s
         if not ok:
+            self._failed = True
             what = ("a non-finite state (the step is too large)" if self.cnt[_C_NAN]
                     else f"more than {MAX_NEIGHBOURS} neighbours of one particle")
             raise RuntimeError(f"Sim3D.advance stopped at t = {self.time_s:.4f} s: {what}")
+        self._tool_end = (tq[:nt, :3] + tq[:nt, 3:] * duration_s).tolist() if nt else None
         return load[:nt] / nsub
+
+    def _forget_jumped_contacts(self, q: np.ndarray) -> None:
+        """Clear the contact springs of every tool whose start pose ``q[t, :3]`` lies away
+        from where the last advance left it by more than half the Verlet skin at some point
+        of its polyline (bounded by |dx| + |dy| + reach |dtheta|), as
+        :meth:`soil.SoilSim.advance` does: the kernel visits, and so releases, only the
+        particles near a segment's current position, so a contact left behind by a jump
+        would keep its springs and reuse them on its next contact."""
+        lim = 0.5 * float(self.prm[_SKIN])
+        for t, (x, y, th) in enumerate(q[:, :3].tolist()):
+            ex, ey, eth = self._tool_end[t]
+            if abs(x - ex) + abs(y - ey) + self._tool_reach_m[t] * abs(th - eth) > lim:
+                self.th[self._tool_rows[t]] = 0.0
 
     # ------------------------------------------------------------------ observables
     @property

@@ -844,8 +844,17 @@ class SoilSim:
 
     @property
     def n_bonds_intact(self) -> int:
-        """Number of bonds still intact."""
+        """Number of bonds never broken. A bond with a retired particle counts here (it did
+        not break) though it acts no more: :attr:`n_bonds_retired` counts those."""
         return int(np.count_nonzero(self.bond_st == L.BOND_INTACT))
+
+    @property
+    def n_bonds_retired(self) -> int:
+        """Bonds never broken that have a retired particle: they no longer act (as EDEM
+        drops a deleted particle's bonds) and count neither as broken nor as active."""
+        ret = self.Q[:, L.AWAKE] < 0
+        gone = ret[self.bond_ij[:, 0]] | ret[self.bond_ij[:, 1]]
+        return int(np.count_nonzero(gone & (self.bond_st == L.BOND_INTACT)))
 
     @property
     def bonds_broken_tension(self) -> int:

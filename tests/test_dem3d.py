@@ -488,3 +488,64 @@ def test_a_sphere_sliding_on_the_floor_decelerates_at_mu_g():
     speed = float(np.hypot(s.V[0, 0], s.V[0, 2]))
     assert (0.5 - speed) / 0.015 == pytest.approx(p.friction_steel * p.gravity_m_s2, rel=0.02)
     assert s.V[0, 2] / s.V[0, 0] == pytest.approx(0.4 / 0.3, rel=1e-6)
+
+
+def _sphere_under_a_plate() -> Sim3D:
+    """One sphere held in place (a huge mass) just under a flat plate; no gravity."""
+    p = soil.get_params("paper_table3", **NO_G)
+    r = p.radius_m
+    tool = soil.Tool(points_local_m=[[-0.02, 0.0], [0.02, 0.0]], width_m=[0.1])
+    half = 0.5 * tool.thickness_m
+    s = sim3(p, [[0.5, 0.2 - half - 0.98 * r, 0.0]], [r], tools=[tool])
+    s.M[:] = 1e12
+    return s
+
+
+def test_3d_tool_that_jumps_leaves_no_contact_springs_behind():
+    """As in the plane model (tests/test_soil_tool.py): a tool moved far between two advance
+    calls releases its contacts' springs; one that follows on within the skin keeps them."""
+    touch = np.array([[0.5, 0.2, 0.0]])
+    slide = np.array([[0.02, 0.0, 0.0]])
+    still = np.zeros((1, 3))
+    jump, follow = _sphere_under_a_plate(), _sphere_under_a_plate()
+    dt = jump.dt_s
+    for s in (jump, follow):
+        for k in range(20):  # a sliding contact builds a tangential spring
+            s.advance(dt, touch + k * dt * slide, slide)
+        assert np.abs(s.th[0, 0]).max() > 0.0
+    kept = follow.th[0, 0].copy()
+    follow.advance(dt, touch + 20 * dt * slide, still)
+    assert np.abs(follow.th[0, 0]).max() > 0.0  # continuous: the springs stay
+    assert np.abs(follow.th[0, 0] - kept).max() < np.abs(kept).max()  # (one substep more)
+    jump.advance(dt, np.array([[0.5, 0.5, 0.0]]), still)  # lifted 0.3 m in one call
+    assert np.abs(jump.th[0, 0]).max() == 0.0
+    fresh = _sphere_under_a_plate()
+    # the sphere's own state as at the start (the sliding moved and spun it by round-off),
+    # so that the springs are all that could differ
+    jump.X[:], jump.V[:], jump.W[:] = fresh.X, fresh.V, fresh.W
+    again = jump.advance(dt, touch, still)
+    first = fresh.advance(dt, touch, still)
+    # Exact: the same overlap, velocities and (zero) springs in both.
+    assert again.tolist() == first.tolist()
+
+
+def test_3d_failed_state_is_refused_and_float32_interval_is_a_float():
+    """After a non-finite state Sim3D refuses to go on (RuntimeError naming the earlier
+    error); a float32 interval compiles no second signature and keeps a float clock."""
+    from soil.dem3d import substeps
+
+    p = soil.get_params("paper_table3", **NO_G)
+    s = sim3(p, [[0.5, 0.2, 0.0]], [p.radius_m])
+    s.advance(1e-3)
+    before = len(substeps.signatures)
+    for _ in range(3):
+        s.advance(np.float32(2e-3))
+    assert len(substeps.signatures) == before
+    assert type(s.time_s) is float
+    # 1e-12 s: float64 sums of four intervals, against float32's ~1e-10 relative error
+    assert s.time_s == pytest.approx(1e-3 + 3 * float(np.float32(2e-3)), abs=1e-12)
+    s.V[0, 0] = np.nan
+    with pytest.raises(RuntimeError, match="non-finite"):
+        s.advance(1e-3)
+    with pytest.raises(RuntimeError, match="earlier call"):
+        s.advance(1e-3)

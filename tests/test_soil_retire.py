@@ -66,3 +66,28 @@ def test_bad_retire_margin_is_refused(bad):
     bed = Bed.from_particles(p, np.array([[0.5, 0.05]]), np.array([p.radius_m]), 1.0, 0.2)
     with pytest.raises(ValueError, match="retire_margin_m"):
         soil.SoilSim(bed, retire_margin_m=bad)
+
+
+def test_a_retired_particles_bond_stops_acting_and_is_counted_apart():
+    """A bonded pair thrown out over the start: the leader retires first and its bond stops
+    acting at once (the follower goes on at its own speed, neither pulled back nor along);
+    the bond never broke, so it counts as intact, and as retired."""
+    p = soil.get_params("paper_table3", gravity_m_s2=0.0)
+    r = p.radius_m
+    x0 = -RETIRE_MARGIN_M + 0.01
+    pos = np.array([[x0, 0.05], [x0 + 2 * r, 0.05]])
+    bed = Bed.from_particles(p, pos, np.full(2, r), 1.0, 0.2,
+                             velocities_m_s=np.array([[-2.0, 0.0], [-2.0, 0.0]]),
+                             bond_ij=np.array([[0, 1]]))
+    sim = soil.SoilSim(bed, walls=("floor",), sleep=True)
+    assert sim.n_bonds == 1 and sim.n_bonds_retired == 0
+    sim.advance(0.008)  # the leader crosses the margin at 5 ms, the follower at 13 ms
+    assert sim.retired.tolist() == [True, False]
+    assert sim.n_bonds_retired == 1 and sim.n_bonds_intact == 1
+    v = sim.velocities_m_s[1].copy()
+    sim.advance(0.002)
+    # no force on the follower any more: its velocity unchanged to round-off
+    np.testing.assert_allclose(sim.velocities_m_s[1], v, rtol=0, atol=1e-12)
+    sim.advance(0.01)
+    assert sim.n_retired == 2 and sim.n_bonds_retired == 1
+    assert sim.bonds_broken_tension + sim.bonds_broken_shear == 0

@@ -27,6 +27,8 @@ def test_quick_report(tmp_path, capsys):
         assert r["soil_torque_turn_peaks_Nm"] and all(
             math.isfinite(t) and t > 0 for t in r["soil_torque_turn_peaks_Nm"])
         assert r["bonds_broken_tension"] + r["bonds_broken_shear"] > 0
+        # nothing the knife can still reach is retired (it reaches 0.735 m behind the start)
+        assert r["retire_margin_m"] > 0.73 + 0.25
     three = rep["runs"][0]
     # 20 mm bins centred on the knife's centre plane, to the walls at +-100 mm
     assert three["profile_z_mm"] == [float(z) for z in range(-100, 101, 20)]
@@ -109,3 +111,33 @@ def test_bad_flags(argv, capsys):
         strip3d.main(argv)
     assert e.value.code == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_tool_reach_beyond_the_ends_and_the_retirement_margin():
+    """The reach is the farthest polyline point beyond either end over the path (a hand
+    case: a 0.2 m tool rotated by 90 deg); the margin covers it by the env's clearance, and
+    the env's own bound (a whole turn at the start pose, no forward motion) bounds the
+    default path's reach from above."""
+    import soil
+    from shovel_env import coupling
+    from shovel_env.env import ShovelSoilEnv
+
+    tool = soil.Tool(points_local_m=[[0.0, 0.0], [0.0, -0.2]], width_m=[0.15])
+    # rotated +90 deg, the local -y point lies at +0.2 m in x: 0.2 - 0.1 beyond x = 1.0 at
+    # the second pose; at the first the origin lies 0.3 m behind x = 0
+    traj = {"tool": tool, "poses": np.array([[-0.3, 0.0, 0.0], [0.9, 0.0, math.pi / 2]])}
+    assert strip3d.tool_reach_beyond_ends_m(traj, 1.0) == pytest.approx(0.3, abs=1e-12)
+    traj["poses"][0, 0] = 0.5
+    assert strip3d.tool_reach_beyond_ends_m(traj, 1.0) == pytest.approx(0.1, abs=1e-12)
+    assert strip3d.retire_margin_m(traj, 1.0, 0.5) == 0.5
+    assert strip3d.retire_margin_m(traj, 1.0, 0.2) == pytest.approx(
+        0.1 + coupling.RETIRE_CLEARANCE_M, abs=1e-12)
+    t = strip3d.trajectory(0.45, 140, 1.0, 0.35)
+    reach = strip3d.tool_reach_beyond_ends_m(t, 1.0)
+    bound = ShovelSoilEnv(backend="regression", bin_length_m=1.0).sim.tool_reach_beyond_ends_m()
+    # the knife reaches ~0.74 m behind the start at its first sweep: beyond the 3-D
+    # strip's own default margin (0.5 m), which the run must therefore widen
+    assert 0.5 < reach <= bound + 1e-9
+    from soil.dem3d import RETIRE_MARGIN_M
+
+    assert strip3d.retire_margin_m(t, 1.0, RETIRE_MARGIN_M) >= reach + 0.25
