@@ -532,18 +532,13 @@ def test_3d_tool_that_jumps_leaves_no_contact_springs_behind():
 def test_3d_failed_state_is_refused_and_float32_interval_is_a_float():
     """After a non-finite state Sim3D refuses to go on (RuntimeError naming the earlier
     error); a float32 interval compiles no second signature and keeps a float clock."""
+    from interval_checks import check_float32_interval_is_a_float
+
     from soil.dem3d import substeps
 
     p = soil.get_params("paper_table3", **NO_G)
     s = sim3(p, [[0.5, 0.2, 0.0]], [p.radius_m])
-    s.advance(1e-3)
-    before = len(substeps.signatures)
-    for _ in range(3):
-        s.advance(np.float32(2e-3))
-    assert len(substeps.signatures) == before
-    assert type(s.time_s) is float
-    # 1e-12 s: float64 sums of four intervals, against float32's ~1e-10 relative error
-    assert s.time_s == pytest.approx(1e-3 + 3 * float(np.float32(2e-3)), abs=1e-12)
+    check_float32_interval_is_a_float(s, substeps)
     s.V[0, 0] = np.nan
     with pytest.raises(RuntimeError, match="non-finite"):
         s.advance(1e-3)

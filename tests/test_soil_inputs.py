@@ -212,17 +212,11 @@ def test_stiffer_bonds_need_a_smaller_step():
 def test_float32_duration_keeps_one_kernel_signature_and_a_float_clock(small_bed):
     """A numpy float32 interval is taken as a float: no second compiled signature of the
     kernel (a 20 s compile) and no float32 round-off in ``time_s``."""
+    from interval_checks import check_float32_interval_is_a_float
+
     from soil.step import advance_kernel
 
-    sim = soil.SoilSim(small_bed)
-    sim.advance(1e-3)
-    before = len(advance_kernel.signatures)
-    for _ in range(3):
-        sim.advance(np.float32(2e-3))
-    assert len(advance_kernel.signatures) == before
-    assert type(sim.time_s) is float
-    # 1e-12 s: float64 sums of four intervals, against float32's ~1e-10 relative error
-    assert sim.time_s == pytest.approx(1e-3 + 3 * float(np.float32(2e-3)), abs=1e-12)
+    check_float32_interval_is_a_float(soil.SoilSim(small_bed), advance_kernel)
 
 
 def test_a_blown_up_state_is_refused_until_reset():
