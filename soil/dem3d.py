@@ -1039,7 +1039,9 @@ class Sim3D:
         Returns (T, 4): the mean force (x, y, z; N) and z-moment about each tool's origin
         (N m) of the particles on the tool over the interval. Raises RuntimeError if the
         state becomes non-finite (the step too large) or a particle has more than
-        ``MAX_NEIGHBOURS`` candidate neighbours."""
+        ``MAX_NEIGHBOURS`` candidate neighbours; the state is then not usable, and every
+        later call raises RuntimeError. A tool whose pose jumps between calls (by more than
+        half the skin) starts with fresh contact springs."""
         nt = len(self.tools)
         if self._failed:
             raise RuntimeError("Sim3D.advance stopped on an error in an earlier call; the "
