@@ -7,8 +7,8 @@
 Reports per policy: mean return with a 95 % confidence interval (Student t over
 episodes; none, ``null`` in the JSON, for one episode), mean and peak shaft torque and
 bending moment (see :func:`run_episode`), time to till the bin, tilled depth and bite
-pitch. Policies: the PPO model (if given, with its VecNormalize statistics:
-``vecnormalize.pkl`` beside it, or a checkpoint's own, see
+pitch (at the last step, and its mean over the steps). Policies: the PPO model (if given,
+with its VecNormalize statistics: ``vecnormalize.pkl`` beside it, or a checkpoint's own, see
 ``agents.policies.find_vecnormalize``; a warning if there are none), the paper's
 regression optimum and field points as constants (those outside the env's speed ranges
 left out, with a note), the best constant of a sweep CSV (``--sweep-csv``, from
@@ -68,12 +68,14 @@ def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> d
     ``info["bending_moment_peak_Nm"]``) of largest magnitude, its sign kept. On the DEM
     backend the loads are magnitudes, so this is their maximum; the regression backend
     reports the equations' signed values (the shaft torque is negative, and 0 on steps off
-    the bin), whose maximum would be 0."""
+    the bin), whose maximum would be 0. ``pitch_mm`` is the bite pitch V x 60 / N (mm) at
+    the last step, ``pitch_mean_mm`` its mean over the steps (the drives' start-up
+    included): they differ for a policy that changes its bite along the bin."""
     policy.reset(seed)
     obs, info = env.reset(seed=seed)
     total = 0.0
     terms: dict[str, float] = {}
-    torque, bending, depth, steps = [], [], [], 0
+    torque, bending, depth, pitch, steps = [], [], [], [], 0
     trace: dict[str, list] = {k: [] for k in ("t", "forward", "shaft", "torque", "bending")}
     terminated = truncated = False
     while not (terminated or truncated):
@@ -88,6 +90,7 @@ def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> d
         bending.append((info["bending_moment_Nm"], info["bending_moment_peak_Nm"]))
         if info["depth_mm"] > 0:
             depth.append(info["depth_mm"])
+        pitch.append(info["pitch_mm"])
         if record:
             trace["t"].append(info["sim_time_s"])
             trace["forward"].append(info["forward_speed_mps"])
@@ -107,6 +110,7 @@ def run_episode(env: gym.Env, policy: Any, seed: int, record: bool = False) -> d
         "bending_peak_Nm": _signed_peak(m[:, 1]),
         "depth_mm": float(np.mean(depth)) if depth else 0.0,
         "pitch_mm": float(info["pitch_mm"]),
+        "pitch_mean_mm": float(np.mean(pitch)),
         "terms": terms,
     }
     if record:
@@ -209,6 +213,7 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         "bending_peak_Nm",
         "depth_mm",
         "pitch_mm",
+        "pitch_mean_mm",
     )
     out = {
         "return_mean": float(r.mean()),
@@ -217,7 +222,8 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         "finished": int(sum(e["terminated"] for e in episodes)),
     }
     for k in keys:
-        out[k] = float(np.mean([e[k] for e in episodes]))
+        if all(k in e for e in episodes):
+            out[k] = float(np.mean([e[k] for e in episodes]))
     if all("terms" in e for e in episodes):
         names = sorted({n for e in episodes for n in e["terms"]})
         out["return_terms"] = {
@@ -264,7 +270,8 @@ def format_table(results: dict[str, dict[str, Any]]) -> str:
     """A plain-text comparison table."""
     head = (
         f"{'policy':42s} {'return (95% CI)':>26s} {'T mean':>7s} {'T peak':>7s} "
-        f"{'M mean':>7s} {'M peak':>7s} {'time s':>7s} {'depth':>6s} {'pitch':>6s}"
+        f"{'M mean':>7s} {'M peak':>7s} {'time s':>7s} {'depth':>6s} {'pitch':>6s} "
+        f"{'p mean':>6s}"
     )
     lines = [head, "-" * len(head)]
     for name, s in sorted(results.items(), key=lambda kv: -kv[1]["return_mean"]):
@@ -273,7 +280,7 @@ def format_table(results: dict[str, dict[str, Any]]) -> str:
             f"{name[:42]:42s} {s['return_mean']:8.2f} [{lo:7.2f}, {hi:7.2f}] "
             f"{s['torque_mean_Nm']:7.1f} {s['torque_peak_Nm']:7.1f} {s['bending_mean_Nm']:7.1f} "
             f"{s['bending_peak_Nm']:7.1f} {s['time_s']:7.1f} {s['depth_mm']:6.1f} "
-            f"{s['pitch_mm']:6.1f}"
+            f"{s['pitch_mm']:6.1f} {s.get('pitch_mean_mm', float('nan')):6.1f}"
         )
     names = sorted({n for s in results.values() for n in s.get("return_terms", {})})
     if names:

@@ -27,7 +27,7 @@ from agents.sweep import SETTINGS, SWEEP_SEED0, read_rows, run_settings, sweep
 from shovel_env._io import strict_json, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
-SWEEP_DEM = ROOT / "agents" / "pretrained" / "sweep_dem.csv"
+SWEEP_DEM = ROOT / "agents" / "pretrained" / "session12_factor4.5" / "sweep_dem.csv"
 REG = {"backend": "regression"}
 
 
@@ -213,11 +213,17 @@ def test_best_constant_outside_the_env_s_ranges_is_refused(tmp_path: Path, capsy
 
 
 def test_committed_legacy_sweep_csv_still_gives_its_best_constant() -> None:
-    """agents/pretrained/sweep_dem.csv has no settings column: it still reads, and its best
-    is the README's 0.45 m/s 65 r/min, within the default env's ranges."""
+    """Session 12's sweep_dem.csv has no settings column: it still reads, and its best is
+    the README's 0.45 m/s 65 r/min, within the default env's ranges; session 16's committed
+    one records its settings (the default DEM env) and picks the same constant."""
     assert SETTINGS not in read_rows(SWEEP_DEM)[0]
     best = best_constant_from_csv(SWEEP_DEM, gym.make("ShovelSoil-v0", **REG))
     assert best.name == "best constant 0.45 m/s 65 r/min"
+    assert (best.forward_mps, best.shaft_rpm) == (0.45, 65.0)
+    new = ROOT / "agents" / "pretrained" / "sweep_dem.csv"
+    rows = read_rows(new)
+    assert len(rows) == 12 and all(SETTINGS in r for r in rows)
+    best = best_constant_from_csv(new, gym.make("ShovelSoil-v0", **REG))
     assert (best.forward_mps, best.shaft_rpm) == (0.45, 65.0)
 
 
@@ -305,3 +311,31 @@ def test_training_time_evaluations_use_their_own_seeds() -> None:
 
     assert train.TRAIN_SEED_LIMIT <= EVAL_SEED0
     assert train.VALIDATION_SEED0 >= EVAL_SEED0 + 1000
+
+
+def test_pitch_last_step_and_mean_over_the_steps() -> None:
+    """``pitch_mm`` is the last step's V x 60 / N, ``pitch_mean_mm`` the mean over every step
+    of the same info entry: recomputed from the per-step infos of the same seeded episode.
+    A policy that changes its bite halfway makes the two differ."""
+
+    class HalfwaySwitch(ConstantPolicy):
+        def __call__(self, obs, env):
+            slow = env.unwrapped.sim.x_m < 0.5
+            a = env.unwrapped.setpoints_to_action(0.1 if slow else 0.45, 65.0)
+            return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+    kw = dict(backend="regression", bin_length_m=1.0)
+    pol = HalfwaySwitch(0.1, 65.0, name="switch")
+    env = gym.make("ShovelSoil-v0", **kw)
+    ep = run_episode(env, pol, 5)
+    env.reset(seed=5)
+    pitches, done = [], False
+    while not done:
+        _, _, term, trunc, info = env.step(pol(None, env))
+        pitches.append(info["pitch_mm"])
+        done = term or trunc
+    assert ep["pitch_mm"] == pitches[-1]
+    assert ep["pitch_mean_mm"] == pytest.approx(float(np.mean(pitches)), rel=1e-12)
+    # 0.45 m/s at 65 r/min bites 415 mm; the slow half (92 mm) pulls the mean well below
+    assert ep["pitch_mm"] == pytest.approx(0.45 * 60 / 65 * 1e3, rel=0.02)
+    assert ep["pitch_mean_mm"] < 0.8 * ep["pitch_mm"]
