@@ -67,7 +67,7 @@ import numpy as np
 
 from ._jit import is_finite, njit_serial
 from .params import SoilParams, is_real
-from .tools import Tool
+from .tools import Tool, jumped_tools
 
 #: Verlet skin (mean radii).
 SKIN_RADII = 0.5
@@ -1006,7 +1006,7 @@ class Sim3D:
         # (m), for the jump check of advance; the pose where the last advance left it
         tool_of = self.seg[:, _S_TOOL].astype(int)
         self._tool_rows = [np.flatnonzero(tool_of == t) for t in range(len(self.tools))]
-        self._tool_reach_m = [float(np.hypot(*t.points_local_m.T).max()) for t in self.tools]
+        self._tool_reach_m = [t.reach_m for t in self.tools]
         self._tool_end: list | None = None
         self._failed = False
 
@@ -1087,10 +1087,8 @@ class Sim3D:
         particles near a segment's current position, so a contact left behind by a jump
         would keep its springs and reuse them on its next contact."""
         lim = 0.5 * float(self.prm[_SKIN])
-        for t, (x, y, th) in enumerate(q[:, :3].tolist()):
-            ex, ey, eth = self._tool_end[t]
-            if abs(x - ex) + abs(y - ey) + self._tool_reach_m[t] * abs(th - eth) > lim:
-                self.th[self._tool_rows[t]] = 0.0
+        for t in jumped_tools(q, self._tool_end, self._tool_reach_m, lim):
+            self.th[self._tool_rows[t]] = 0.0
 
     # ------------------------------------------------------------------ observables
     @property

@@ -16,7 +16,7 @@ from .pairs import REV_SLOTS, REVLEN, ROW_SLOTS, ROWLEN, bond_rows, flat_pairs, 
 from .params import BOND_FRACTION, RAYLEIGH_FRACTION, SoilParams, is_real
 from .stability import BondNetwork
 from .step import advance_kernel, full_rebuild, refresh_active
-from .tools import Loads, Tool, pack_tools, reduce_loads
+from .tools import Loads, Tool, jumped_tools, pack_tools, reduce_loads
 
 __all__ = ["SideRestraint", "SoilSim", "variation_field"]
 
@@ -361,7 +361,7 @@ class SoilSim:
         # Per tool: its segment rows, its polyline's farthest point from its origin (m), and
         # the end pose of the last advance (for _forget_jumped_contacts).
         self._tool_rows = [np.asarray(o, dtype=np.int64) for o in owners]
-        self._tool_reach_m = [float(np.max(np.hypot(*t.points_local_m.T))) for t in self.tools]
+        self._tool_reach_m = [t.reach_m for t in self.tools]
         self._tool_end: list[list[float]] | None = None
         ns = seg.shape[0]
         self.tool_q = np.zeros((len(self.tools), 6))
@@ -679,12 +679,10 @@ class SoilSim:
         springs and reuse them on its next contact. The env's poses follow on within
         micrometres, far below this."""
         lim = 0.5 * float(self.prm[L.P_SKIN])
-        for t, (x, y, th) in enumerate(q[:, :3].tolist()):
-            ex, ey, eth = self._tool_end[t]
-            if abs(x - ex) + abs(y - ey) + self._tool_reach_m[t] * abs(th - eth) > lim:
-                rows = self._tool_rows[t]
-                self.th_t[rows] = 0.0
-                self.th_r[rows] = 0.0
+        for t in jumped_tools(q, self._tool_end, self._tool_reach_m, lim):
+            rows = self._tool_rows[t]
+            self.th_t[rows] = 0.0
+            self.th_r[rows] = 0.0
 
     def _grow_pairs_if_needed(self) -> None:
         """Give the pair table PAIR_SLOTS_GROWTH more slots per row and reverse index once a

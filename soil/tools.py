@@ -74,6 +74,11 @@ class Tool:
         """Number of segments (K - 1)."""
         return self.points_local_m.shape[0] - 1
 
+    @property
+    def reach_m(self) -> float:
+        """Distance of the polyline point farthest from the body origin (m)."""
+        return float(np.max(np.hypot(*self.points_local_m.T)))
+
 
 @dataclasses.dataclass
 class Loads:
@@ -99,6 +104,19 @@ class Loads:
     total_moment_Nm: np.ndarray
     duration_s: float
     n_substeps: int
+
+
+def jumped_tools(q: np.ndarray, ends: list, reach_m: list, limit_m: float) -> list[int]:
+    """Indices of the tools whose start pose ``q[t, :3]`` (x, y in m, theta in rad) lies
+    more than ``limit_m`` from ``ends[t]``, where the last advance left it, at some point
+    of its polyline, bounded by |dx| + |dy| + ``reach_m[t]`` |dtheta| (``reach_m``: the
+    farthest polyline point from the tool's origin, m)."""
+    out = []
+    for t, (x, y, th) in enumerate(q[:, :3].tolist()):
+        ex, ey, eth = ends[t]
+        if abs(x - ex) + abs(y - ey) + reach_m[t] * abs(th - eth) > limit_m:
+            out.append(t)
+    return out
 
 
 def pack_tools(tools: list[Tool], slab_m: float):
