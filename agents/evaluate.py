@@ -213,7 +213,6 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         "bending_peak_Nm",
         "depth_mm",
         "pitch_mm",
-        "pitch_mean_mm",
     )
     out = {
         "return_mean": float(r.mean()),
@@ -222,8 +221,10 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         "finished": int(sum(e["terminated"] for e in episodes)),
     }
     for k in keys:
-        if all(k in e for e in episodes):
-            out[k] = float(np.mean([e[k] for e in episodes]))
+        out[k] = float(np.mean([e[k] for e in episodes]))
+    # (since session 16; episode summaries made before it have no step mean)
+    if all("pitch_mean_mm" in e for e in episodes):
+        out["pitch_mean_mm"] = float(np.mean([e["pitch_mean_mm"] for e in episodes]))
     if all("terms" in e for e in episodes):
         names = sorted({n for e in episodes for n in e["terms"]})
         out["return_terms"] = {
